@@ -1,0 +1,28 @@
+// What every program shares: flag checks, one-line errors, glog set-up.
+
+#ifndef FGS_APPS_APP_UTIL_H_
+#define FGS_APPS_APP_UTIL_H_
+
+#include <string>
+#include <vector>
+
+#include "problems/status.h"
+
+namespace fgs {
+
+// Parses flags (gflags: unknown flags are an error) and sets up glog to
+// write to stderr. usage is the --help text's first paragraph.
+void InitProgram(const char* usage, int* argc, char*** argv);
+
+// Prints "<program>: error: <message>" on one line and returns 1.
+int Fail(const Status& status);
+
+// An error unless every flag named has a non-empty value.
+Status RequireFlags(const std::vector<std::pair<std::string, std::string>>& flags);
+
+// An error if any positional arguments remain.
+Status NoPositionalArguments(int argc, char** argv);
+
+}  // namespace fgs
+
+#endif  // FGS_APPS_APP_UTIL_H_

@@ -1,0 +1,61 @@
+// fgs_simulate: a true trajectory and measurements for a setup.
+
+#include <iostream>
+
+#include "apps/app_util.h"
+#include "gflags/gflags.h"
+#include "problems/log.h"
+#include "problems/setup.h"
+#include "problems/simulator.h"
+#include "problems/output_file.h"
+#include "problems/trajectory.h"
+
+DEFINE_string(setup, "", "sensor setup (YAML); each sensor's `rate` (Hz, default 1) sets its row rate");
+DEFINE_double(duration, 0.0, "seconds to simulate after the prior's time (> 0)");
+DEFINE_uint64(seed, 1, "random seed");
+DEFINE_string(log, "", "output: the measurement log (CSV)");
+DEFINE_string(truth, "", "output: the true state at every state time (CSV)");
+
+int main(int argc, char** argv) {
+  fgs::InitProgram(
+      "Simulates a setup: draws the initial state from the prior, the "
+      "trajectory from the motion model's process noise, and every sensor's "
+      "rows with its noise, bias and scale (a bias or scale `value` in the "
+      "setup is the true one; without it, it is drawn from its prior).\n"
+      "usage: fgs_simulate --setup=setup.yaml --duration=60 --seed=1 "
+      "--log=log.csv --truth=truth.csv",
+      &argc, &argv);
+  using fgs::Fail;
+  fgs::Status s = fgs::NoPositionalArguments(argc, argv);
+  if (s.ok()) s = fgs::RequireFlags({{"setup", FLAGS_setup}, {"log", FLAGS_log}, {"truth", FLAGS_truth}});
+  if (!s.ok()) return Fail(s);
+  if (!(FLAGS_duration > 0.0) || FLAGS_duration > 1e7) {
+    return Fail(fgs::Status::Error("--duration must be in (0, 1e7] seconds"));
+  }
+  fgs::Setup setup;
+  if (s = fgs::LoadSetup(FLAGS_setup, &setup); !s.ok()) return Fail(s);
+  fgs::Simulation sim;
+  if (s = fgs::Simulate(setup, FLAGS_duration, FLAGS_seed, &sim); !s.ok()) return Fail(s);
+  if (sim.rows.empty()) {
+    return Fail(fgs::Status::Error("no rows: the duration is shorter than every sensor's period"));
+  }
+  if (s = fgs::WriteLog(FLAGS_log, setup, sim.rows); !s.ok()) return Fail(s);
+  std::string truth = "t";
+  for (int i = 1; i <= setup.state_dim(); ++i) truth += ",x" + std::to_string(i);
+  truth += "\n";
+  for (size_t k = 0; k < sim.t.size(); ++k) {
+    truth += fgs::FormatDouble(sim.t[k]);
+    for (int i = 0; i < sim.x[k].size(); ++i) truth += "," + fgs::FormatDouble(sim.x[k][i]);
+    truth += "\n";
+  }
+  if (s = fgs::WriteFileAtomically(FLAGS_truth, truth); !s.ok()) return Fail(s);
+  std::cout << "simulated " << sim.rows.size() << " rows and " << sim.t.size()
+            << " states over " << FLAGS_duration << " s\n";
+  for (const auto& [name, b] : sim.biases) {
+    std::cout << "  true bias " << name << ":";
+    for (int i = 0; i < b.size(); ++i) std::cout << " " << b[i];
+    std::cout << "\n";
+  }
+  for (const auto& [name, k] : sim.scales) std::cout << "  true scale " << name << ": " << k << "\n";
+  return 0;
+}

@@ -1,0 +1,54 @@
+// Constant-velocity motion between the states x_a at t_a and x_b at t_b.
+//
+//   x = [p1 p2 v1 v2],  dt = t_b - t_a > 0,
+//   x_b = F x_a + w,   w ~ N(0, Q),
+//   F = [[I, dt I], [0, I]],
+//   Q = q [[dt^3/3 I, dt^2/2 I], [dt^2/2 I, dt I]]
+//
+// the exact discretisation of white-noise acceleration of spectral density q
+// on each axis. The residual is  L (x_b - F x_a),  L^T L = Q^-1, with
+//   Q^-1 = (1/q) [[12/dt^3 I, -6/dt^2 I], [-6/dt^2 I, 4/dt I]].
+
+#ifndef FGS_FACTORS_CV_MOTION_FACTOR_H_
+#define FGS_FACTORS_CV_MOTION_FACTOR_H_
+
+#include "Eigen/Core"
+#include "ceres/autodiff_cost_function.h"
+
+namespace fgs {
+
+class CvMotionFactor {
+ public:
+  CvMotionFactor(double dt, double q);
+
+  template <typename T>
+  bool operator()(const T* xa, const T* xb, T* residual) const {
+    T e[4];
+    e[0] = xb[0] - xa[0] - T(dt_) * xa[2];
+    e[1] = xb[1] - xa[1] - T(dt_) * xa[3];
+    e[2] = xb[2] - xa[2];
+    e[3] = xb[3] - xa[3];
+    for (int i = 0; i < 4; ++i) {
+      residual[i] = T(0.0);
+      for (int j = i; j < 4; ++j) residual[i] += T(sqrt_information_(i, j)) * e[j];
+    }
+    return true;
+  }
+
+  static ceres::CostFunction* Create(double dt, double q) {
+    return new ceres::AutoDiffCostFunction<CvMotionFactor, 4, 4, 4>(
+        new CvMotionFactor(dt, q));
+  }
+
+  // The discrete transition and process noise, for filters and simulation.
+  static Eigen::Matrix4d Transition(double dt);
+  static Eigen::Matrix4d ProcessNoise(double dt, double q);
+
+ private:
+  double dt_;
+  Eigen::Matrix4d sqrt_information_;
+};
+
+}  // namespace fgs
+
+#endif  // FGS_FACTORS_CV_MOTION_FACTOR_H_

@@ -1,0 +1,121 @@
+#include "problems/log.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "problems/output_file.h"
+
+namespace fgs {
+
+LogReader::LogReader(const std::string& path, const Setup& setup)
+    : lines_(path), setup_(setup), status_(lines_.status()) {}
+
+bool LogReader::Next(Measurement* m) {
+  if (!status_.ok()) return false;
+  std::string line;
+  while (lines_.Next(&line)) {
+    const std::vector<std::string> f = SplitCsvLine(line);
+    if (first_) {
+      first_ = false;
+      if (!f.empty() && f[0] == "t") {
+        if (f.size() < 3 || f[1] != "sensor") {
+          status_ = lines_.Error("header must begin t,sensor,y1");
+          return false;
+        }
+        continue;
+      }
+    }
+    if (f.size() < 3) {
+      status_ = lines_.Error("expected t,sensor,y1[,y2...], got " +
+                             std::to_string(f.size()) + " field(s)");
+      return false;
+    }
+    if (!ParseFiniteDouble(f[0], &m->t)) {
+      status_ = lines_.Error("time '" + f[0] + "' is not a finite number");
+      return false;
+    }
+    m->sensor = setup_.FindSensor(f[1]);
+    if (m->sensor < 0) {
+      status_ = lines_.Error("unknown sensor '" + f[1] + "' (not in " +
+                             setup_.path + ")");
+      return false;
+    }
+    const SensorSpec& s = setup_.sensors[m->sensor];
+    m->dim = s.type->dim;
+    const int given = static_cast<int>(f.size()) - 2;
+    if (given != m->dim) {
+      status_ = lines_.Error("sensor '" + s.name + "' (" + s.type->name +
+                             ") takes " + std::to_string(m->dim) +
+                             " value(s), the row has " + std::to_string(given));
+      return false;
+    }
+    for (int i = 0; i < m->dim; ++i) {
+      if (!ParseFiniteDouble(f[2 + i], &m->y[i])) {
+        status_ = lines_.Error("value y" + std::to_string(i + 1) + " '" +
+                               f[2 + i] + "' is not a finite number");
+        return false;
+      }
+    }
+    m->line = lines_.line_number();
+    return true;
+  }
+  status_ = lines_.status();
+  return false;
+}
+
+Status SortAndCheckRows(const std::string& path, const Setup& setup,
+                        std::vector<Measurement>* rows) {
+  std::stable_sort(rows->begin(), rows->end(),
+                   [](const Measurement& a, const Measurement& b) {
+                     return a.t < b.t;
+                   });
+  for (size_t i = 0; i < rows->size(); ++i) {
+    const Measurement& m = (*rows)[i];
+    if (m.t < setup.prior_t) {
+      return Status::AtLine(path, m.line,
+                            "time " + FormatDouble(m.t) +
+                                " is before the prior's time " +
+                                FormatDouble(setup.prior_t));
+    }
+    // Exact duplicates sit next to each other among rows at equal times.
+    for (size_t j = i; j-- > 0 && (*rows)[j].t == m.t;) {
+      const Measurement& o = (*rows)[j];
+      if (o.sensor == m.sensor &&
+          std::equal(o.y, o.y + o.dim, m.y)) {
+        return Status::AtLine(
+            path, std::max(o.line, m.line),
+            "duplicate of line " + std::to_string(std::min(o.line, m.line)) +
+                " (same time, sensor and values)");
+      }
+    }
+  }
+  return Status::Ok();
+}
+
+Status ReadLog(const std::string& path, const Setup& setup,
+               std::vector<Measurement>* rows) {
+  rows->clear();
+  LogReader reader(path, setup);
+  Measurement m;
+  while (reader.Next(&m)) rows->push_back(m);
+  FGS_RETURN_IF_ERROR(reader.status());
+  if (rows->empty()) return Status::AtLine(path, 0, "the log has no rows");
+  return SortAndCheckRows(path, setup, rows);
+}
+
+Status WriteLog(const std::string& path, const Setup& setup,
+                const std::vector<Measurement>& rows) {
+  int max_dim = 1;
+  for (const SensorSpec& s : setup.sensors) max_dim = std::max(max_dim, s.type->dim);
+  std::string out = "t,sensor";
+  for (int i = 0; i < max_dim; ++i) out += ",y" + std::to_string(i + 1);
+  out += "\n";
+  for (const Measurement& m : rows) {
+    out += FormatDouble(m.t) + "," + setup.sensors[m.sensor].name;
+    for (int i = 0; i < m.dim; ++i) out += "," + FormatDouble(m.y[i]);
+    out += "\n";
+  }
+  return WriteFileAtomically(path, out);
+}
+
+}  // namespace fgs

@@ -1,0 +1,45 @@
+// The simulator: a true trajectory drawn from the motion model's own process
+// noise, and every sensor's rows with its noise, bias and scale.
+//
+// - The initial state is drawn from the prior.
+// - The truth is integrated on a fine grid (steps of at most 5 ms) that
+//   contains every row time: cv exactly by F and Q; ct with exact Wiener
+//   increments of v and of (phi, omega), and the position by the exact arc
+//   of each step.
+// - Sensor k reports at t0 + i / rate_k (setup key `rate`, Hz, default 1).
+// - A bias or scale with a `value` is that value; without one it is drawn
+//   from its prior (zero without a prior). A random-walk bias walks from it
+//   with its Q. Integrated types measure the true integral over the interval
+//   since the sensor's previous row (the prior's time for the first).
+
+#ifndef FGS_PROBLEMS_SIMULATOR_H_
+#define FGS_PROBLEMS_SIMULATOR_H_
+
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+#include "Eigen/Core"
+#include "problems/log.h"
+#include "problems/setup.h"
+#include "problems/status.h"
+
+namespace fgs {
+
+struct Simulation {
+  std::vector<Measurement> rows;  // sorted by time
+  // The truth at the prior's time and at every distinct row time.
+  std::vector<double> t;
+  std::vector<Eigen::VectorXd> x;
+  // The true bias (at the end of the run, for random walks) and scale.
+  std::map<std::string, Eigen::VectorXd> biases;
+  std::map<std::string, double> scales;
+};
+
+Status Simulate(const Setup& setup, double duration, uint64_t seed,
+                Simulation* sim);
+
+}  // namespace fgs
+
+#endif  // FGS_PROBLEMS_SIMULATOR_H_

@@ -1,0 +1,76 @@
+// The square-root information form of a least-squares problem over parameter
+// blocks: a block QR factorisation of the whitened Jacobian, eliminated block
+// by block in the given order,
+//
+//   min |r + J dx|^2,   Q^T [J r] = [R z; 0 e],   H = J^T J = R^T R.
+//
+// Forming H = J^T J squares the condition number: states a millisecond apart
+// give information entries of order q^-1 dt^-3 and the Schur complements of
+// H then lose most of their digits to cancellation. The QR route works on J
+// itself and keeps them, which is what lets a smoother agree with a Kalman/RTS
+// reference to 1e-8 on logs with irregular, close-spaced times.
+//
+// Eliminating block j: every row group whose first block is j is stacked,
+// with the columns of every block those rows touch, and reduced by a dense
+// Householder QR. The first size_j rows are block row j of R (with z_j); the
+// rest, free of block j, go on as a row group to the next block they touch.
+// In time order this is linear in the number of states.
+
+#ifndef FGS_SOLVER_BLOCK_QR_H_
+#define FGS_SOLVER_BLOCK_QR_H_
+
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "Eigen/Core"
+#include "problems/status.h"
+#include "solver/block_matrix.h"
+
+namespace fgs {
+
+class BlockQr {
+ public:
+  explicit BlockQr(std::vector<int> block_sizes);
+
+  int num_blocks() const { return static_cast<int>(sizes_.size()); }
+  int dim() const { return offsets_.back(); }
+  int offset(int i) const { return offsets_[i]; }
+  int block_size(int i) const { return sizes_[i]; }
+
+  // Adds m rows r + sum_k J_k dx_{blocks[k]}; jacobians[k] is m x
+  // size(blocks[k]), row-major. Blocks may come in any order.
+  void AddRows(const std::vector<int>& blocks,
+               const std::vector<const double*>& jacobians, const double* r,
+               int m);
+
+  // Factorises. Fails, naming the block by labels[j] and its least
+  // determined component, when block j is not determined by the rows (a
+  // diagonal of R_jj below 1e-9 of its column's norm).
+  Status Factorize(const std::vector<std::string>& labels);
+
+  // The Gauss-Newton step dx = -R^-1 z.
+  Eigen::VectorXd Step() const;
+
+  // H = R^T R as the block LDL^T that gives the selected inverse.
+  BlockLdlt ToLdlt() const;
+
+ private:
+  struct RowGroup {
+    std::vector<int> blocks;  // ascending
+    Eigen::MatrixXd J;        // columns: the blocks in order
+    Eigen::VectorXd r;
+  };
+  void Push(RowGroup group);
+
+  std::vector<int> sizes_;
+  std::vector<int> offsets_;
+  std::vector<std::vector<RowGroup>> pending_;  // by first block
+  // Block row j of R: (j, R_jj) then (i, R_ji) for i > j; and z_j.
+  std::vector<std::vector<std::pair<int, Eigen::MatrixXd>>> r_rows_;
+  std::vector<Eigen::VectorXd> z_;
+};
+
+}  // namespace fgs
+
+#endif  // FGS_SOLVER_BLOCK_QR_H_

@@ -1,0 +1,75 @@
+#include "solver/linearization.h"
+
+#include <cmath>
+#include <unordered_map>
+
+#include "ceres/cost_function.h"
+
+namespace fgs {
+
+std::vector<int> BlockSizes(const std::vector<FactorGraph::Block>& blocks) {
+  std::vector<int> sizes;
+  sizes.reserve(blocks.size());
+  for (const auto& b : blocks) sizes.push_back(b.size);
+  return sizes;
+}
+
+std::vector<std::string> BlockLabels(const std::vector<FactorGraph::Block>& blocks) {
+  std::vector<std::string> labels;
+  labels.reserve(blocks.size());
+  for (const auto& b : blocks) labels.push_back(b.label);
+  return labels;
+}
+
+Status Linearize(ceres::Problem& problem,
+                 const std::vector<FactorGraph::Block>& blocks, BlockQr* qr,
+                 double* cost) {
+  std::unordered_map<const double*, int> index;
+  index.reserve(blocks.size() * 2);
+  for (size_t i = 0; i < blocks.size(); ++i) index[blocks[i].data] = static_cast<int>(i);
+  *cost = 0.0;
+  std::vector<ceres::ResidualBlockId> ids;
+  problem.GetResidualBlocks(&ids);
+  std::vector<double*> params;
+  std::vector<Eigen::VectorXd> jac;
+  std::vector<double*> jac_ptr;
+  std::vector<int> which;
+  std::vector<const double*> used_jac;
+  Eigen::VectorXd r;
+  for (ceres::ResidualBlockId id : ids) {
+    problem.GetParameterBlocksForResidualBlock(id, &params);
+    const ceres::CostFunction* f = problem.GetCostFunctionForResidualBlock(id);
+    const int m = f->num_residuals();
+    r.resize(m);
+    jac.resize(params.size());
+    jac_ptr.assign(params.size(), nullptr);
+    which.clear();
+    used_jac.clear();
+    for (size_t p = 0; p < params.size(); ++p) {
+      auto it = index.find(params[p]);
+      if (it == index.end()) continue;
+      jac[p].resize(m * blocks[it->second].size);
+      jac_ptr[p] = jac[p].data();
+    }
+    double c = 0.0;
+    if (!problem.EvaluateResidualBlock(id, /*apply_loss_function=*/true, &c,
+                                       r.data(), jac_ptr.data()) ||
+        !std::isfinite(c) || !r.allFinite()) {
+      return Status::Error("a residual is not finite");
+    }
+    *cost += c;
+    for (size_t p = 0; p < params.size(); ++p) {
+      if (jac_ptr[p] == nullptr) continue;
+      if (!jac[p].allFinite()) {
+        return Status::Error("a Jacobian is not finite at " +
+                             blocks[index[params[p]]].label);
+      }
+      which.push_back(index[params[p]]);
+      used_jac.push_back(jac_ptr[p]);
+    }
+    qr->AddRows(which, used_jac, r.data(), m);
+  }
+  return Status::Ok();
+}
+
+}  // namespace fgs
