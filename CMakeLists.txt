@@ -31,43 +31,33 @@ set(FGS_SHARED_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../shared" CACHE PATH
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
 # factors/: measurement and motion models and their cost functors.
-add_library(fgs_factors
-  factors/ct_motion_factor.cc
-  factors/cv_motion_factor.cc
-  factors/linear_factor.cc
-  factors/sensor_registry.cc
-  factors/whitening.cc)
+file(GLOB FGS_FACTORS_SOURCES CONFIGURE_DEPENDS factors/*.cc)
+add_library(fgs_factors ${FGS_FACTORS_SOURCES})
 target_include_directories(fgs_factors PUBLIC
   $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}>
   $<INSTALL_INTERFACE:include/fgs>)
 target_link_libraries(fgs_factors PUBLIC Ceres::ceres Eigen3::Eigen)
 
 # problems/: setups, logs, trajectories, graph building, simulation, metrics.
-add_library(fgs_problems
-  problems/csv.cc
-  problems/factor_graph.cc
-  problems/log.cc
-  problems/metrics.cc
-  problems/output_file.cc
-  problems/setup.cc
-  problems/simulator.cc
-  problems/trajectory.cc)
+file(GLOB FGS_PROBLEMS_SOURCES CONFIGURE_DEPENDS problems/*.cc)
+add_library(fgs_problems ${FGS_PROBLEMS_SOURCES})
 target_link_libraries(fgs_problems PUBLIC fgs_factors yaml-cpp)
 
 # solver/: batch smoother, sliding window, calibrator, covariances, Kalman/RTS.
-add_library(fgs_solver
-  solver/batch_smoother.cc
-  solver/block_matrix.cc
-  solver/block_qr.cc
-  solver/initializer.cc
-  solver/kalman_rts.cc
-  solver/linearization.cc)
+file(GLOB FGS_SOLVER_SOURCES CONFIGURE_DEPENDS solver/*.cc)
+add_library(fgs_solver ${FGS_SOLVER_SOURCES})
 target_link_libraries(fgs_solver PUBLIC fgs_problems)
 
-# apps/: the command-line programs.
-foreach(app fgs_smooth fgs_simulate fgs_evaluate)
-  add_executable(${app} apps/${app}.cc apps/app_util.cc)
-  target_link_libraries(${app} PRIVATE fgs_solver gflags)
+# apps/: the command-line programs, one fgs_*.cc each.
+add_library(fgs_app_util STATIC apps/app_util.cc)
+target_link_libraries(fgs_app_util PUBLIC fgs_solver gflags)
+file(GLOB FGS_APP_SOURCES CONFIGURE_DEPENDS apps/fgs_*.cc)
+set(FGS_APPS "")
+foreach(source ${FGS_APP_SOURCES})
+  get_filename_component(app ${source} NAME_WE)
+  add_executable(${app} ${source})
+  target_link_libraries(${app} PRIVATE fgs_app_util)
+  list(APPEND FGS_APPS ${app})
 endforeach()
 
 if(FGS_BUILD_TESTS)
@@ -87,7 +77,7 @@ include(CMakePackageConfigHelpers)
 install(TARGETS fgs_factors fgs_problems fgs_solver EXPORT fgsTargets
         ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
         LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
-install(TARGETS fgs_smooth fgs_simulate fgs_evaluate RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
+install(TARGETS ${FGS_APPS} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
 install(DIRECTORY factors problems solver DESTINATION include/fgs FILES_MATCHING PATTERN "*.h")
 install(EXPORT fgsTargets NAMESPACE fgs:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/fgs)
 configure_package_config_file(cmake/fgsConfig.cmake.in

@@ -1,1 +1,21 @@
+# One GoogleTest program per *_test.cc, each test registered with CTest.
+find_package(GTest REQUIRED)
+include(GoogleTest)
 
+add_library(fgs_test_util STATIC test_util.cc)
+target_link_libraries(fgs_test_util PUBLIC fgs_solver GTest::gtest)
+target_compile_definitions(fgs_test_util PUBLIC
+  FGS_SHARED_DIR="${FGS_SHARED_DIR}"
+  FGS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+  FGS_BINARY_DIR="${PROJECT_BINARY_DIR}")
+
+file(GLOB FGS_TEST_SOURCES CONFIGURE_DEPENDS *_test.cc)
+foreach(source ${FGS_TEST_SOURCES})
+  get_filename_component(name ${source} NAME_WE)
+  add_executable(${name} ${source})
+  target_link_libraries(${name} PRIVATE fgs_test_util GTest::gtest_main)
+  # The programs a test runs must be built first.
+  add_dependencies(${name} ${FGS_APPS})
+  gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_BINARY_DIR}
+                       DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+endforeach()

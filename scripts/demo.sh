@@ -1,0 +1,15 @@
+#!/usr/bin/env bash
+# The main job on the bundled data: installs what is missing, builds, smooths
+# the example log data/radar (cv + radar + biased gnss) and prints the
+# position RMSE against its truth.
+set -euo pipefail
+root="$(cd "$(dirname "$0")/.." && pwd)"
+"$root/scripts/install_deps.sh"
+"$root/scripts/build.sh"
+build="${FGS_BUILD_DIR:-$root/build}"
+out="$(mktemp -d)"
+scenario="$root/data/radar"
+"$build/fgs_smooth" --setup="$scenario/setup.yaml" --log="$scenario/log.csv" \
+  --out="$out/estimates.csv" --biases_out="$out/biases.csv"
+"$build/fgs_evaluate" --estimates="$out/estimates.csv" --truth="$scenario/truth.csv"
+echo "estimates in $out"

@@ -1,0 +1,61 @@
+#include "tests/test_util.h"
+
+#include <stdlib.h>
+#include <sys/stat.h>
+#include <sys/wait.h>
+
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+
+#include "gtest/gtest.h"
+
+namespace fgs::testing {
+
+std::string SharedDir() { return FGS_SHARED_DIR; }
+std::string SourceDir() { return FGS_SOURCE_DIR; }
+std::string BinaryDir() { return FGS_BINARY_DIR; }
+
+std::string MakeTempDir() {
+  const char* base = getenv("TMPDIR");
+  std::string tmpl = std::string(base ? base : "/tmp") + "/fgs_test_XXXXXX";
+  char* dir = mkdtemp(tmpl.data());
+  EXPECT_NE(dir, nullptr);
+  return tmpl;
+}
+
+void WriteText(const std::string& path, const std::string& text) {
+  std::ofstream out(path, std::ios::binary);
+  out << text;
+  ASSERT_TRUE(out.good()) << path;
+}
+
+std::string ReadText(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+bool FileExists(const std::string& path) {
+  struct stat st;
+  return stat(path.c_str(), &st) == 0;
+}
+
+RunResult RunProgram(const std::string& program, const std::string& args) {
+  const std::string dir = MakeTempDir();
+  const std::string out = dir + "/stdout", err = dir + "/stderr";
+  const std::string cmd = BinaryDir() + "/" + program + " " + args + " >" + out +
+                          " 2>" + err + " </dev/null";
+  RunResult r;
+  const int status = std::system(cmd.c_str());
+  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  r.out = ReadText(out);
+  r.err = ReadText(err);
+  std::remove(out.c_str());
+  std::remove(err.c_str());
+  std::remove(dir.c_str());
+  return r;
+}
+
+}  // namespace fgs::testing

@@ -1,0 +1,35 @@
+// Helpers shared by the tests: paths, temporary files, running programs.
+
+#ifndef FGS_TESTS_TEST_UTIL_H_
+#define FGS_TESTS_TEST_UTIL_H_
+
+#include <string>
+
+namespace fgs::testing {
+
+// ../shared beside the clone (checks/, data/).
+std::string SharedDir();
+// The source tree (data/ holds the example scenarios).
+std::string SourceDir();
+// The build tree (the programs).
+std::string BinaryDir();
+
+// A fresh empty directory for one test.
+std::string MakeTempDir();
+// Writes text to a file.
+void WriteText(const std::string& path, const std::string& text);
+std::string ReadText(const std::string& path);
+bool FileExists(const std::string& path);
+
+struct RunResult {
+  int exit_code = -1;
+  std::string out;  // stdout
+  std::string err;  // stderr
+};
+// Runs one of the project's programs (by name, from the build tree) with
+// arguments given as one shell-quoted string.
+RunResult RunProgram(const std::string& program, const std::string& args);
+
+}  // namespace fgs::testing
+
+#endif  // FGS_TESTS_TEST_UTIL_H_
