@@ -15,6 +15,7 @@ BlockQr::BlockQr(std::vector<int> block_sizes)
       z_(sizes_.size()) {
   offsets_.assign(sizes_.size() + 1, 0);
   for (size_t i = 0; i < sizes_.size(); ++i) offsets_[i + 1] = offsets_[i] + sizes_[i];
+  column_norm2_ = Eigen::VectorXd::Zero(offsets_.back());
 }
 
 void BlockQr::Push(RowGroup group) {
@@ -43,6 +44,8 @@ void BlockQr::AddRows(const std::vector<int>& blocks,
     g.J.middleCols(col, s) =
         Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic,
                                        Eigen::RowMajor>>(jacobians[k], m, s);
+    column_norm2_.segment(offsets_[blocks[k]], s) +=
+        g.J.middleCols(col, s).colwise().squaredNorm().transpose();
     col += s;
   }
   Push(std::move(g));
@@ -91,6 +94,12 @@ Status BlockQr::Factorize(const std::vector<std::string>& labels) {
     const Eigen::MatrixXd& f = qr.matrixQR();
     for (int c = 0; c < sj; ++c) {
       if (!(std::abs(f(c, c)) > 1e-9 * norms[c]) || norms[c] == 0.0) return undetermined(c);
+      // The stack may hold only what earlier eliminations left of this
+      // column: rounding noise, if the rows saw it only in a fixed
+      // combination with an earlier block. Judge against the whole column.
+      if (!(std::abs(f(c, c)) > 1e-12 * std::sqrt(column_norm2_[offsets_[j] + c]))) {
+        return undetermined(c);
+      }
     }
     auto& out = r_rows_[j];
     out.clear();

@@ -69,6 +69,10 @@ class BlockQr {
   // Block row j of R: (j, R_jj) then (i, R_ji) for i > j; and z_j.
   std::vector<std::vector<std::pair<int, Eigen::MatrixXd>>> r_rows_;
   std::vector<Eigen::VectorXd> z_;
+  // Squared norm of every column of J over all rows added: the scale against
+  // which a diagonal of R that cancellation has left at rounding level (a
+  // block seen only in a fixed combination with an earlier one) is judged.
+  Eigen::VectorXd column_norm2_;
 };
 
 }  // namespace fgs

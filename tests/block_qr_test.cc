@@ -1,0 +1,346 @@
+// BlockQr (square-root information by block QR) and BlockLdlt's selected
+// inverse against dense linear algebra on random block-sparse problems shaped
+// like a smoothing problem: a chain of states with tridiagonal coupling and a
+// border of constant parameters coupled to many states.
+//
+// For min |r + J dx|^2 the Gauss-Newton step is dx = -(J^T J)^-1 J^T r and
+// the selected inverse holds blocks of (J^T J)^-1.
+
+#include "solver/block_qr.h"
+
+#include <algorithm>
+#include <numeric>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "Eigen/Cholesky"
+#include "Eigen/Core"
+#include "Eigen/QR"
+#include "gtest/gtest.h"
+#include "solver/block_matrix.h"
+
+namespace fgs {
+namespace {
+
+using RowMajor =
+    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+
+// One group of rows r + sum_k J_k dx_{blocks[k]}.
+struct Rows {
+  std::vector<int> blocks;
+  std::vector<RowMajor> jacobians;
+  Eigen::VectorXd r;
+};
+
+struct TestProblem {
+  std::vector<int> sizes;
+  std::vector<Rows> rows;
+  std::vector<std::string> labels;
+
+  int Offset(int b) const {
+    return std::accumulate(sizes.begin(), sizes.begin() + b, 0);
+  }
+  int Dim() const { return Offset(static_cast<int>(sizes.size())); }
+
+  // The whole problem as one dense Jacobian and residual.
+  void Dense(Eigen::MatrixXd* j, Eigen::VectorXd* r) const {
+    int m = 0;
+    for (const Rows& g : rows) m += static_cast<int>(g.r.size());
+    j->setZero(m, Dim());
+    r->resize(m);
+    int row = 0;
+    for (const Rows& g : rows) {
+      const int gm = static_cast<int>(g.r.size());
+      for (size_t k = 0; k < g.blocks.size(); ++k) {
+        j->block(row, Offset(g.blocks[k]), gm, sizes[g.blocks[k]]) +=
+            g.jacobians[k];
+      }
+      r->segment(row, gm) = g.r;
+      row += gm;
+    }
+  }
+};
+
+Eigen::MatrixXd Gaussian(std::mt19937& rng, int rows, int cols) {
+  std::normal_distribution<double> n(0.0, 1.0);
+  Eigen::MatrixXd m(rows, cols);
+  for (int i = 0; i < rows; ++i) {
+    for (int j = 0; j < cols; ++j) m(i, j) = n(rng);
+  }
+  return m;
+}
+
+void AddGroup(std::mt19937& rng, const std::vector<int>& blocks, int m,
+              TestProblem* p) {
+  Rows g;
+  g.blocks = blocks;
+  for (int b : blocks) g.jacobians.push_back(Gaussian(rng, m, p->sizes[b]));
+  g.r = Gaussian(rng, m, 1);
+  p->rows.push_back(std::move(g));
+}
+
+// A chain of `chain` blocks of size 4-5 coupled to their neighbours (a prior
+// on the first, "motion" rows between consecutive ones, "measurement" rows on
+// each), and `border` blocks of size 1-2, placed last, each seen by the
+// measurement rows of about 60 % of the chain blocks. Rows and the blocks
+// inside each row come in random order.
+TestProblem MakeChainProblem(std::mt19937& rng, int chain, int border) {
+  TestProblem p;
+  std::uniform_int_distribution<int> chain_size(4, 5);
+  std::uniform_int_distribution<int> border_size(1, 2);
+  for (int k = 0; k < chain; ++k) p.sizes.push_back(chain_size(rng));
+  for (int b = 0; b < border; ++b) p.sizes.push_back(border_size(rng));
+  for (size_t b = 0; b < p.sizes.size(); ++b) {
+    p.labels.push_back("<block " + std::to_string(b) + ">");
+  }
+  std::bernoulli_distribution coupled(0.6);
+  AddGroup(rng, {0}, p.sizes[0], &p);
+  for (int k = 1; k < chain; ++k) AddGroup(rng, {k - 1, k}, p.sizes[k], &p);
+  for (int k = 0; k < chain; ++k) {
+    std::vector<int> blocks = {k};
+    for (int b = 0; b < border; ++b) {
+      if (coupled(rng) || k == b) blocks.push_back(chain + b);
+    }
+    AddGroup(rng, blocks, 2, &p);
+  }
+  // Random order of the rows and of the blocks inside each row.
+  std::shuffle(p.rows.begin(), p.rows.end(), rng);
+  for (Rows& g : p.rows) {
+    std::vector<int> order(g.blocks.size());
+    std::iota(order.begin(), order.end(), 0);
+    std::shuffle(order.begin(), order.end(), rng);
+    Rows shuffled;
+    shuffled.r = g.r;
+    for (int k : order) {
+      shuffled.blocks.push_back(g.blocks[k]);
+      shuffled.jacobians.push_back(g.jacobians[k]);
+    }
+    g = std::move(shuffled);
+  }
+  return p;
+}
+
+BlockQr MakeQr(const TestProblem& p) {
+  BlockQr qr(p.sizes);
+  for (const Rows& g : p.rows) {
+    std::vector<const double*> jac;
+    for (const RowMajor& j : g.jacobians) jac.push_back(j.data());
+    qr.AddRows(g.blocks, jac, g.r.data(), static_cast<int>(g.r.size()));
+  }
+  return qr;
+}
+
+class BlockQrRandomChain : public ::testing::TestWithParam<int> {};
+
+TEST_P(BlockQrRandomChain, StepEqualsDenseLeastSquares) {
+  std::mt19937 rng(GetParam());
+  const TestProblem p = MakeChainProblem(rng, 30, 2);
+  BlockQr qr = MakeQr(p);
+  ASSERT_EQ(qr.dim(), p.Dim());
+  const Status status = qr.Factorize(p.labels);
+  ASSERT_TRUE(status.ok()) << status.message();
+
+  Eigen::MatrixXd j;
+  Eigen::VectorXd r;
+  p.Dense(&j, &r);
+  const Eigen::MatrixXd h = j.transpose() * j;
+  const Eigen::VectorXd expected = -h.llt().solve(j.transpose() * r);
+  const Eigen::VectorXd step = qr.Step();
+  ASSERT_EQ(step.size(), expected.size());
+  const double scale = expected.cwiseAbs().maxCoeff();
+  for (int i = 0; i < step.size(); ++i) {
+    EXPECT_NEAR(step[i], expected[i], 1e-9 * scale) << "component " << i;
+  }
+  // The step zeroes the gradient of the dense problem.
+  const Eigen::VectorXd gradient = j.transpose() * (r + j * step);
+  EXPECT_LT(gradient.cwiseAbs().maxCoeff(),
+            1e-9 * (j.transpose() * r).cwiseAbs().maxCoeff());
+}
+
+TEST_P(BlockQrRandomChain, SelectedInverseEqualsDenseInverse) {
+  std::mt19937 rng(1000 + GetParam());
+  const TestProblem p = MakeChainProblem(rng, 30, 2);
+  BlockQr qr = MakeQr(p);
+  const Status status = qr.Factorize(p.labels);
+  ASSERT_TRUE(status.ok()) << status.message();
+
+  Eigen::MatrixXd j;
+  Eigen::VectorXd r;
+  p.Dense(&j, &r);
+  const Eigen::MatrixXd h = j.transpose() * j;
+  const Eigen::MatrixXd sigma_dense =
+      h.llt().solve(Eigen::MatrixXd::Identity(h.rows(), h.cols()));
+  const Eigen::VectorXd sd = sigma_dense.diagonal().cwiseSqrt();
+
+  const BlockSymmetricMatrix sigma = qr.ToLdlt().SelectedInverse();
+  ASSERT_EQ(sigma.num_blocks(), static_cast<int>(p.sizes.size()));
+  const int n = sigma.num_blocks();
+  const int chain = n - 2;
+  int checked = 0;
+  for (int col = 0; col < n; ++col) {
+    ASSERT_FALSE(sigma.column(col).empty());
+    ASSERT_EQ(sigma.column(col).front().first, col) << "no diagonal block";
+    for (const auto& [row, block] : sigma.column(col)) {
+      ASSERT_GE(row, col);
+      ASSERT_EQ(block.rows(), p.sizes[row]);
+      ASSERT_EQ(block.cols(), p.sizes[col]);
+      const int oi = p.Offset(row), oj = p.Offset(col);
+      for (int a = 0; a < block.rows(); ++a) {
+        for (int b = 0; b < block.cols(); ++b) {
+          // Relative to the scale of a covariance entry, sigma_i sigma_j.
+          EXPECT_NEAR(block(a, b), sigma_dense(oi + a, oj + b),
+                      1e-9 * sd[oi + a] * sd[oj + b])
+              << "block (" << row << ", " << col << ") entry (" << a << ", "
+              << b << ")";
+        }
+      }
+      ++checked;
+    }
+  }
+  // The pattern holds at least the band and the border.
+  for (int k = 0; k + 1 < chain; ++k) {
+    EXPECT_NE(sigma.Find(k + 1, k), nullptr) << k;
+  }
+  // Border block b is first seen at chain block b at the latest; from there
+  // on elimination fills its coupling to every later chain block.
+  for (int b = chain; b < n; ++b) {
+    for (int k = b - chain; k < chain; ++k) {
+      EXPECT_NE(sigma.Find(b, k), nullptr) << b << " " << k;
+    }
+  }
+  EXPECT_NE(sigma.Find(n - 1, n - 2), nullptr);
+  EXPECT_GE(checked, 2 * chain + 2 * chain + 1);
+  // The diagonal blocks are symmetric.
+  for (int k = 0; k < n; ++k) {
+    const Eigen::MatrixXd& d = *sigma.Find(k, k);
+    EXPECT_LT((d - d.transpose()).cwiseAbs().maxCoeff(),
+              1e-12 * d.cwiseAbs().maxCoeff());
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(Seeds, BlockQrRandomChain,
+                         ::testing::Values(1, 2, 3, 4, 5));
+
+// The step does not depend on the order the rows come in.
+TEST(BlockQr, StepIndependentOfRowOrder) {
+  std::mt19937 rng(77);
+  TestProblem p = MakeChainProblem(rng, 30, 2);
+  BlockQr a = MakeQr(p);
+  ASSERT_TRUE(a.Factorize(p.labels).ok());
+  std::reverse(p.rows.begin(), p.rows.end());
+  BlockQr b = MakeQr(p);
+  ASSERT_TRUE(b.Factorize(p.labels).ok());
+  const Eigen::VectorXd sa = a.Step(), sb = b.Step();
+  EXPECT_LT((sa - sb).cwiseAbs().maxCoeff(), 1e-10 * sa.cwiseAbs().maxCoeff());
+}
+
+// A chain where one component of block 7 never appears in any row.
+TEST(BlockQr, ZeroColumnFailsNamingTheBlock) {
+  std::mt19937 rng(11);
+  TestProblem p = MakeChainProblem(rng, 30, 2);
+  const int target = 7;
+  for (Rows& g : p.rows) {
+    for (size_t k = 0; k < g.blocks.size(); ++k) {
+      if (g.blocks[k] == target) g.jacobians[k].col(2).setZero();
+    }
+  }
+  BlockQr qr = MakeQr(p);
+  const Status status = qr.Factorize(p.labels);
+  ASSERT_FALSE(status.ok());
+  EXPECT_NE(status.message().find("<block 7>"), std::string::npos)
+      << status.message();
+  EXPECT_NE(status.message().find("component 3"), std::string::npos)
+      << status.message();
+}
+
+// A block that no row touches at all.
+TEST(BlockQr, UntouchedBlockFailsNamingTheBlock) {
+  std::mt19937 rng(12);
+  TestProblem p = MakeChainProblem(rng, 10, 0);
+  p.sizes.push_back(2);
+  p.labels.push_back("<orphan>");
+  BlockQr qr = MakeQr(p);
+  const Status status = qr.Factorize(p.labels);
+  ASSERT_FALSE(status.ok());
+  EXPECT_NE(status.message().find("<orphan>"), std::string::npos)
+      << status.message();
+}
+
+// Two border blocks that every row sees only as their sum b1 + b2: the sum is
+// determined, each alone is not.
+TEST(BlockQr, BlocksSeenOnlyAsTheirSumFail) {
+  std::mt19937 rng(13);
+  TestProblem p = MakeChainProblem(rng, 30, 0);
+  const int b1 = 30, b2 = 31;
+  p.sizes.push_back(1);
+  p.sizes.push_back(1);
+  p.labels.push_back("<offset a>");
+  p.labels.push_back("<offset b>");
+  std::normal_distribution<double> n(0.0, 1.0);
+  for (Rows& g : p.rows) {
+    if (g.blocks.size() != 1) continue;  // the measurement-like rows
+    const Eigen::VectorXd c = Gaussian(rng, static_cast<int>(g.r.size()), 1);
+    g.blocks.push_back(b1);
+    g.jacobians.push_back(c);
+    g.blocks.push_back(b2);
+    g.jacobians.push_back(c);
+  }
+  BlockQr qr = MakeQr(p);
+  const Status status = qr.Factorize(p.labels);
+  ASSERT_FALSE(status.ok()) << "b1 and b2 only seen as b1 + b2";
+  EXPECT_TRUE(status.message().find("<offset a>") != std::string::npos ||
+              status.message().find("<offset b>") != std::string::npos)
+      << status.message();
+}
+
+// Two components of one block seen only as their sum.
+TEST(BlockQr, ComponentsSeenOnlyAsTheirSumFail) {
+  std::mt19937 rng(14);
+  TestProblem p = MakeChainProblem(rng, 30, 2);
+  const int target = 12;
+  for (Rows& g : p.rows) {
+    for (size_t k = 0; k < g.blocks.size(); ++k) {
+      if (g.blocks[k] == target) g.jacobians[k].col(1) = g.jacobians[k].col(0);
+    }
+  }
+  BlockQr qr = MakeQr(p);
+  const Status status = qr.Factorize(p.labels);
+  ASSERT_FALSE(status.ok());
+  EXPECT_NE(status.message().find("<block 12>"), std::string::npos)
+      << status.message();
+}
+
+// With the sum pinned by a prior on one of them, the same problem is fine.
+TEST(BlockQr, BlocksSeenAsSumWithPriorSucceed) {
+  std::mt19937 rng(13);
+  TestProblem p = MakeChainProblem(rng, 30, 0);
+  const int b1 = 30, b2 = 31;
+  p.sizes.push_back(1);
+  p.sizes.push_back(1);
+  p.labels.push_back("<offset a>");
+  p.labels.push_back("<offset b>");
+  for (Rows& g : p.rows) {
+    if (g.blocks.size() != 1) continue;
+    const Eigen::VectorXd c = Gaussian(rng, static_cast<int>(g.r.size()), 1);
+    g.blocks.push_back(b1);
+    g.jacobians.push_back(c);
+    g.blocks.push_back(b2);
+    g.jacobians.push_back(c);
+  }
+  AddGroup(rng, {b2}, 1, &p);
+  BlockQr qr = MakeQr(p);
+  const Status status = qr.Factorize(p.labels);
+  ASSERT_TRUE(status.ok()) << status.message();
+  Eigen::MatrixXd j;
+  Eigen::VectorXd r;
+  p.Dense(&j, &r);
+  const Eigen::VectorXd expected =
+      -(j.transpose() * j).llt().solve(j.transpose() * r);
+  const Eigen::VectorXd step = qr.Step();
+  EXPECT_LT((step - expected).cwiseAbs().maxCoeff(),
+            1e-9 * expected.cwiseAbs().maxCoeff());
+}
+
+}  // namespace
+}  // namespace fgs
