@@ -1,0 +1,330 @@
+// The batch smoother against the project's Kalman/RTS smoother, in one run.
+//
+//   BM_SmoothLog         fgs::SmoothLog on cv + gnss_position + range_bearing
+//                        (both at 1 Hz, the same times), every marginal
+//                        covariance: the whole job, as fgs_smooth does it.
+//   BM_KalmanRts         fgs::RunKalmanRts on cv + gnss_position (1 Hz).
+//   BM_Phase*            SmoothLog's phases one by one, each on a fresh copy
+//                        of the previous phases' output (only the phase is
+//                        timed): graph build, initial guess (EKF + RTS),
+//                        Ceres solve (counter `iterations`), and linearise +
+//                        block QR + selected inverse.
+//
+// The argument is the number of states (the prior's and one a second). The
+// measurements are made here, in memory: the truth steps by the exact cv
+// transition and process noise (what fgs_simulate draws, without its fine
+// grid, which would take seconds at this length), the sensors add their
+// noise. After the runs the program prints the ratio of the medians (or of
+// the single runs) of BM_SmoothLog and BM_KalmanRts at each size.
+//
+//   build-perf/batch_bench --benchmark_repetitions=5
+//
+// FGS_BENCH_STATES=N sets another number of states (e.g. for callgrind).
+
+#include <unistd.h>
+
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <map>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "Eigen/Cholesky"
+#include "benchmark/benchmark.h"
+#include "factors/cv_motion_factor.h"
+#include "problems/factor_graph.h"
+#include "problems/log.h"
+#include "problems/setup.h"
+#include "solver/batch_smoother.h"
+#include "solver/block_matrix.h"
+#include "solver/block_qr.h"
+#include "solver/initializer.h"
+#include "solver/kalman_rts.h"
+#include "solver/linearization.h"
+
+namespace fgs {
+namespace {
+
+constexpr char kRadarSetup[] = R"(
+state: cv
+motion: {q: 0.05}
+prior:
+  t: 0.0
+  mean: [100, 50, 1, 0.5]
+  std: [5, 5, 1, 1]
+sensors:
+  gnss:
+    type: gnss_position
+    R: [[2.25, 0.5], [0.5, 2.25]]
+  radar:
+    type: range_bearing
+    position: [0, 0]
+    std: [0.5, 0.01]
+)";
+
+constexpr char kGnssSetup[] = R"(
+state: cv
+motion: {q: 0.05}
+prior:
+  t: 0.0
+  mean: [100, 50, 1, 0.5]
+  std: [5, 5, 1, 1]
+sensors:
+  gnss:
+    type: gnss_position
+    R: [[2.25, 0.5], [0.5, 2.25]]
+)";
+
+struct Problem {
+  Setup setup;
+  std::vector<Measurement> rows;
+};
+
+// num_states states: t = 0 (the prior) and t = 1, 2, ... s, every sensor
+// reporting at each of those seconds.
+Problem MakeProblem(const char* yaml, int num_states, uint64_t seed) {
+  Problem p;
+  const Status s = ParseSetup(yaml, "bench.yaml", &p.setup);
+  if (!s.ok()) {
+    std::fprintf(stderr, "%s\n", s.message().c_str());
+    std::abort();
+  }
+  const Setup& setup = p.setup;
+  std::mt19937_64 rng(seed);
+  std::normal_distribution<double> normal;
+  auto draw = [&](const Eigen::MatrixXd& cov) {
+    Eigen::VectorXd n(cov.rows());
+    for (int i = 0; i < n.size(); ++i) n[i] = normal(rng);
+    return Eigen::VectorXd(cov.llt().matrixL() * n);
+  };
+  const Eigen::Matrix4d F = CvMotionFactor::Transition(1.0);
+  const Eigen::MatrixXd Q = CvMotionFactor::ProcessNoise(1.0, setup.q);
+  Eigen::VectorXd x = setup.prior_mean + draw(setup.prior_cov);
+  p.rows.reserve(static_cast<size_t>(num_states) * setup.sensors.size());
+  for (int k = 1; k < num_states; ++k) {
+    x = F * x + draw(Q);
+    for (int si = 0; si < static_cast<int>(setup.sensors.size()); ++si) {
+      const SensorSpec& spec = setup.sensors[si];
+      Measurement m;
+      m.t = k;
+      m.sensor = si;
+      m.dim = spec.type->dim;
+      m.line = static_cast<int>(p.rows.size()) + 1;
+      SensorContext context;
+      context.position[0] = spec.position[0];
+      context.position[1] = spec.position[1];
+      const double* xs[] = {x.data()};
+      double h[2] = {0.0, 0.0};
+      spec.type->predict(setup.state, xs, context, h);
+      const Eigen::VectorXd noise = draw(spec.R);
+      for (int i = 0; i < m.dim; ++i) {
+        m.y[i] = h[i] + noise[i];
+        if (spec.type->is_angle[i]) m.y[i] = WrapAngle(m.y[i]);
+      }
+      p.rows.push_back(m);
+    }
+  }
+  return p;
+}
+
+const Problem& CachedProblem(const char* yaml, int num_states) {
+  static std::map<std::pair<const char*, int>, Problem> cache;
+  auto it = cache.find({yaml, num_states});
+  if (it == cache.end()) {
+    it = cache
+             .emplace(std::make_pair(yaml, num_states),
+                      MakeProblem(yaml, num_states, 7))
+             .first;
+  }
+  return it->second;
+}
+
+void CheckOk(benchmark::State& state, const Status& s) {
+  if (!s.ok()) state.SkipWithError(s.message().c_str());
+}
+
+void BM_SmoothLog(benchmark::State& state) {
+  const Problem& p =
+      CachedProblem(kRadarSetup, static_cast<int>(state.range(0)));
+  SmootherOptions options;
+  double iterations = 0.0;
+  for (auto _ : state) {
+    SmootherResult result;
+    CheckOk(state, SmoothLog(p.setup, p.rows, "bench.csv", options, &result));
+    iterations = static_cast<double>(result.summary.iterations.size()) - 1.0;
+    benchmark::DoNotOptimize(result.P.back().data());
+  }
+  state.counters["iterations"] = iterations;
+  state.counters["states"] = static_cast<double>(state.range(0));
+}
+
+void BM_KalmanRts(benchmark::State& state) {
+  const Problem& p =
+      CachedProblem(kGnssSetup, static_cast<int>(state.range(0)));
+  for (auto _ : state) {
+    KalmanResult result;
+    CheckOk(state, RunKalmanRts(p.setup, p.rows, &result));
+    benchmark::DoNotOptimize(result.smoothed_P.back().data());
+  }
+  state.counters["states"] = static_cast<double>(state.range(0));
+}
+
+// The phases. Each iteration rebuilds what the phase needs untimed.
+enum class Phase { kBuild, kInitialGuess, kSolve, kCovariance };
+
+void RunPhase(benchmark::State& state, Phase phase) {
+  const Problem& p =
+      CachedProblem(kRadarSetup, static_cast<int>(state.range(0)));
+  const SmootherOptions options;
+  double iterations = 0.0;
+  for (auto _ : state) {
+    state.PauseTiming();
+    auto graph = std::make_unique<FactorGraph>();
+    if (phase != Phase::kBuild) {
+      CheckOk(state,
+              BuildFactorGraph(p.setup, p.rows, "bench.csv", graph.get()));
+      if (phase != Phase::kInitialGuess) {
+        InitializeStates(options.initial_guess, graph.get());
+      }
+    }
+    ceres::Solver::Summary summary;
+    bool converged = false;
+    if (phase == Phase::kCovariance) {
+      CheckOk(state, SolveGraph(options, graph.get(), &summary, &converged));
+    }
+    state.ResumeTiming();
+    switch (phase) {
+      case Phase::kBuild:
+        CheckOk(state,
+                BuildFactorGraph(p.setup, p.rows, "bench.csv", graph.get()));
+        break;
+      case Phase::kInitialGuess:
+        InitializeStates(options.initial_guess, graph.get());
+        break;
+      case Phase::kSolve:
+        CheckOk(state, SolveGraph(options, graph.get(), &summary, &converged));
+        iterations = static_cast<double>(summary.iterations.size()) - 1.0;
+        break;
+      case Phase::kCovariance: {
+        // What SmoothLog does after the solve: linearise, factorise, one
+        // Gauss-Newton polish step tried (and kept only if it helps), the
+        // selected inverse.
+        const std::vector<FactorGraph::Block> blocks = graph->OrderedBlocks();
+        BlockQr qr(BlockSizes(blocks));
+        double cost = 0.0;
+        CheckOk(state, Linearize(*graph->problem, blocks, &qr, &cost));
+        CheckOk(state, qr.Factorize(BlockLabels(blocks)));
+        benchmark::DoNotOptimize(qr.Step().data());
+        const BlockSymmetricMatrix sigma = qr.ToLdlt().SelectedInverse();
+        benchmark::DoNotOptimize(sigma.Find(0, 0)->data());
+        break;
+      }
+    }
+    state.PauseTiming();
+    graph.reset();  // Ceres's teardown is not part of any phase
+    state.ResumeTiming();
+  }
+  if (phase == Phase::kSolve) state.counters["iterations"] = iterations;
+}
+
+void BM_PhaseBuildGraph(benchmark::State& state) {
+  RunPhase(state, Phase::kBuild);
+}
+void BM_PhaseInitialGuess(benchmark::State& state) {
+  RunPhase(state, Phase::kInitialGuess);
+}
+void BM_PhaseCeresSolve(benchmark::State& state) {
+  RunPhase(state, Phase::kSolve);
+}
+void BM_PhaseCovariances(benchmark::State& state) {
+  RunPhase(state, Phase::kCovariance);
+}
+
+// The number of states: 100 000, or $FGS_BENCH_STATES (smaller sizes for
+// profiling).
+int NumStates() {
+  const char* env = std::getenv("FGS_BENCH_STATES");
+  return env != nullptr && std::atoi(env) > 1 ? std::atoi(env) : 100000;
+}
+
+void RegisterAll() {
+  const int n = NumStates();
+  const std::vector<std::pair<const char*, void (*)(benchmark::State&)>> all = {
+      {"BM_SmoothLog", BM_SmoothLog},
+      {"BM_KalmanRts", BM_KalmanRts},
+      {"BM_PhaseBuildGraph", BM_PhaseBuildGraph},
+      {"BM_PhaseInitialGuess", BM_PhaseInitialGuess},
+      {"BM_PhaseCeresSolve", BM_PhaseCeresSolve},
+      {"BM_PhaseCovariances", BM_PhaseCovariances},
+  };
+  for (const auto& [name, fn] : all) {
+    benchmark::RegisterBenchmark(name, fn)
+        ->Arg(n)
+        ->Unit(benchmark::kMillisecond)
+        ->UseRealTime();
+  }
+}
+
+// Prints the console report and remembers the real time of each run, the
+// medians when there are repetitions.
+class RatioReporter : public benchmark::ConsoleReporter {
+ public:
+  RatioReporter()
+      : ConsoleReporter(isatty(fileno(stdout)) ? OO_ColorTabular : OO_Tabular) {
+  }
+
+  void ReportRuns(const std::vector<Run>& runs) override {
+    ConsoleReporter::ReportRuns(runs);
+    for (const Run& run : runs) {
+      if (run.error_occurred) continue;
+      const std::string family = run.run_name.function_name;
+      const std::string key = family + "/" + run.run_name.args;
+      const Times t = {run.GetAdjustedRealTime(), run.GetAdjustedCPUTime()};
+      if (run.run_type == Run::RT_Aggregate) {
+        if (run.aggregate_name == "median") median_[key] = t;
+      } else {
+        single_[key] = t;
+      }
+    }
+  }
+
+  void PrintRatios() const {
+    const auto& all = median_.empty() ? single_ : median_;
+    for (const auto& [key, batch] : all) {
+      if (key.rfind("BM_SmoothLog/", 0) != 0) continue;
+      const std::string args = key.substr(std::string("BM_SmoothLog/").size());
+      const auto rts = all.find("BM_KalmanRts/" + args);
+      if (rts == all.end() || rts->second.real <= 0.0 || rts->second.cpu <= 0.0)
+        continue;
+      std::printf(
+          "ratio SmoothLog / KalmanRts at %s states (%s): %.1f in real time, "
+          "%.1f in CPU "
+          "time\n",
+          args.c_str(), median_.empty() ? "single runs" : "medians",
+          batch.real / rts->second.real, batch.cpu / rts->second.cpu);
+    }
+  }
+
+ private:
+  struct Times {
+    double real = 0.0;
+    double cpu = 0.0;
+  };
+  std::map<std::string, Times> median_, single_;
+};
+
+}  // namespace
+}  // namespace fgs
+
+int main(int argc, char** argv) {
+  fgs::RegisterAll();
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  fgs::RatioReporter reporter;
+  benchmark::RunSpecifiedBenchmarks(&reporter);
+  reporter.PrintRatios();
+  benchmark::Shutdown();
+  return 0;
+}
