@@ -1,0 +1,1100 @@
+#include "solver/sliding_window.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <limits>
+#include <utility>
+
+#include "Eigen/LU"
+#include "ceres/cost_function.h"
+#include "ceres/loss_function.h"
+#include "ceres/problem.h"
+#include "ceres/solver.h"
+#include "factors/angles.h"
+#include "factors/linear_factor.h"
+#include "glog/logging.h"
+#include "problems/factor_graph.h"
+#include "problems/output_file.h"
+#include "solver/window_qr.h"
+
+namespace fgs {
+namespace {
+
+constexpr double kNoTime = -std::numeric_limits<double>::infinity();
+constexpr int kMaxDropWarnings = 100;
+
+using Clock = std::chrono::steady_clock;
+
+double SecondsSince(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+// A parameter block of the window.
+struct Block {
+  enum class Kind { kState, kWalk, kBias, kScale };
+  Kind kind = Kind::kState;
+  double t = kNoTime;  // states and random-walk biases; kNoTime: constants
+  int sensor = -1;     // biases and scales
+  bool fixed = false;  // held at its value (a calibrated parameter)
+  std::vector<double> x;
+  Block* state = nullptr;  // kWalk: the state at its time, while it is live
+  int order = -1;          // column block in the current factorisation
+  int size() const { return static_cast<int>(x.size()); }
+};
+
+// A cost of the window: a Ceres cost function over some blocks.
+struct Factor {
+  enum class Kind {
+    kPrior,           // the setup's prior on the first state
+    kMotion,          // state a -> state b
+    kMeasurement,     // a row
+    kWalk,            // random-walk bias a -> b
+    kParameterPrior,  // a bias's or scale's prior
+    kMarginal,        // the linear prior left by marginalisation
+  };
+  Kind kind = Kind::kMeasurement;
+  std::unique_ptr<ceres::CostFunction> cost;
+  const ceres::LossFunction* loss = nullptr;
+  std::vector<Block*> blocks;
+  // The time of the newest data it carries: filtered estimates at t use the
+  // factors with time <= t.
+  double t = kNoTime;
+  Measurement row;  // kMeasurement
+  bool Touches(const Block* b) const {
+    return std::find(blocks.begin(), blocks.end(), b) != blocks.end();
+  }
+};
+
+// Orders blocks by time, a state before the biases at its time.
+bool TimeOrder(const Block* a, const Block* b) {
+  if (a->t != b->t) return a->t < b->t;
+  return (a->kind == Block::Kind::kState) > (b->kind == Block::Kind::kState);
+}
+
+std::vector<bool> StateAngles(StateType type) {
+  std::vector<bool> mask(StateDim(type));
+  for (int i = 0; i < StateDim(type); ++i) mask[i] = StateIsAngle(type, i);
+  return mask;
+}
+
+// The robust-loss correction of a residual block, as Ceres applies it
+// (Triggs et al.): with s = |r|^2 and rho', rho'' the loss's derivatives,
+//   r~ = sqrt(rho') / (1 - a) r,   J~ = sqrt(rho') (I - a r r^T / s) J,
+//   a the root of a^2/2 - a - rho'' s / rho' = 0 (a = 0 when rho'' <= 0),
+// so that the Gauss-Newton model of r~ has the robust cost's gradient and
+// (approximately) its Hessian.
+double ApplyLoss(const ceres::LossFunction& loss, int m, double* r,
+                 const std::vector<std::pair<double*, int>>& jacobians) {
+  double s = 0.0;
+  for (int i = 0; i < m; ++i) s += r[i] * r[i];
+  double rho[3];
+  loss.Evaluate(s, rho);
+  const double sqrt_rho1 = std::sqrt(rho[1]);
+  double scaling = sqrt_rho1;
+  double alpha_sq_norm = 0.0;
+  if (s > 0.0 && rho[2] > 0.0) {
+    const double d = 1.0 + 2.0 * s * rho[2] / rho[1];
+    const double alpha = 1.0 - std::sqrt(d);
+    scaling = sqrt_rho1 / (1.0 - alpha);
+    alpha_sq_norm = alpha / s;
+  }
+  for (const auto& [jac, cols] : jacobians) {
+    if (alpha_sq_norm == 0.0) {
+      for (int k = 0; k < m * cols; ++k) jac[k] *= sqrt_rho1;
+      continue;
+    }
+    for (int c = 0; c < cols; ++c) {
+      double rj = 0.0;
+      for (int i = 0; i < m; ++i) rj += r[i] * jac[i * cols + c];
+      for (int i = 0; i < m; ++i) {
+        jac[i * cols + c] =
+            sqrt_rho1 * (jac[i * cols + c] - alpha_sq_norm * r[i] * rj);
+      }
+    }
+  }
+  for (int i = 0; i < m; ++i) r[i] *= scaling;
+  return 0.5 * rho[0];
+}
+
+}  // namespace
+
+Status ValidateWindowOptions(const WindowOptions& options) {
+  const bool by_count = options.states > 0;
+  const bool by_lag = options.lag >= 0.0;
+  if (by_count == by_lag) {
+    return Status::Error(
+        "give the window as a number of states (>= 1) or as a lag in seconds "
+        "(>= 0), exactly one of the two");
+  }
+  if (by_lag && !std::isfinite(options.lag)) {
+    return Status::Error("the lag must be a finite number of seconds");
+  }
+  if (options.max_iterations < 1 || options.max_iterations > 1000) {
+    return Status::Error("max_iterations must be in 1..1000");
+  }
+  if (!(options.model_tolerance > 0.0)) {
+    return Status::Error("model_tolerance must be positive");
+  }
+  return Status::Ok();
+}
+
+struct SlidingWindow::Impl {
+  // One sensor's blocks and chains.
+  struct SensorState {
+    std::unique_ptr<Block> bias;   // constant bias, once the sensor has rows
+    std::unique_ptr<Block> scale;  // constant scale, likewise
+    // Live random-walk bias blocks, by time (a suffix of the sensor's chain).
+    std::vector<std::unique_ptr<Block>> walk;
+    bool walk_marginalized = false;  // an earlier block of the chain is gone
+    // Integrated types: the state at this sensor's previous row (the prior's
+    // state before the first), where its next interval starts.
+    Block* anchor = nullptr;
+    bool has_rows = false;
+    double last_row_t = kNoTime;
+    std::unique_ptr<ceres::LossFunction> loss;
+  };
+
+  Impl(const Setup& s, const WindowOptions& o);
+
+  Status Push(const Measurement& m);
+  Status Process();
+  Status WindowEstimates(std::vector<WindowEstimate>* estimates);
+
+  // Push's parts.
+  Block* FindOrInsertState(double t);
+  Eigen::VectorXd Predict(const Block& from, ceres::CostFunction* motion);
+  void AddFactor(Factor::Kind kind, ceres::CostFunction* cost,
+                 std::vector<Block*> blocks, double t,
+                 const ceres::LossFunction* loss = nullptr,
+                 const Measurement* row = nullptr);
+  void RemoveFactor(const Factor* f);
+  Factor* FindFactor(Factor::Kind kind, const Block* a, const Block* b);
+  Block* ConstantBlock(int sensor, bool scale);
+  Block* WalkBlock(int sensor, double t, Block* state);
+  void AddMeasurement(const Measurement& m, Block* prev, Block* state,
+                      const std::vector<Block*>& parameters);
+  void Drop(const Measurement& m, const std::string& why);
+  bool PassesGate(const Measurement& m);
+  bool IsAnchor(const Block* state) const;
+
+  // Process's parts.
+  Status SolveSquareRoot(Eigen::VectorXd* applied);
+  Status SolveCeres();
+  Status Linearize(WindowQr* qr, double t_limit, double* cost);
+  Status EvaluateCost(double* cost);
+  void Apply(const Eigen::VectorXd& dx, double scale);
+  Status Undetermined(int bad_block, int component) const;
+  Status FilteredAt(Block* state, WindowEstimate* estimate);
+  void Marginalize(const std::vector<Block*>& leaving,
+                   const Eigen::VectorXd& applied);
+  WindowEstimate EstimateOf(const Block& state, const Eigen::MatrixXd& P) const;
+  std::string Label(const Block& b) const;
+
+  Setup setup;
+  WindowOptions options;
+  int n = 0;  // state dimension
+  std::vector<bool> state_angles;
+
+  // Live states by time: [0, first_main) have left the window but are still
+  // needed (anchors of pending intervals), [first_main, end) the window.
+  std::vector<std::unique_ptr<Block>> states;
+  int first_main = 0;
+  std::vector<SensorState> sensors;
+  std::vector<std::unique_ptr<Factor>> factors;
+
+  // The current factorisation's column blocks.
+  std::vector<Block*> order;
+  std::vector<int> sizes;
+  int num_leaving = 0;  // the first blocks of the order are marginalised
+  WindowQr qr;
+  WindowQr sub_qr;  // filtered estimates of inserted states
+
+  bool dirty = false;
+  double reported_t = kNoTime;  // filtered estimates are reported after it
+  std::vector<WindowEstimate> filtered;
+  std::vector<WindowEstimate> departed;
+  bool has_newest = false;
+  WindowEstimate newest;
+  WindowCounters counters;
+  LatencyHistogram latency;
+  double push_seconds = 0.0;  // since the last Process
+  int drop_warnings = 0;
+
+  // Linearisation scratch.
+  std::vector<std::vector<double>> jac_buffers;
+  std::vector<double*> jac_ptrs;
+  std::vector<const double*> jac_const;
+  std::vector<int> jac_blocks;
+  std::vector<double*> params;
+  std::vector<std::pair<double*, int>> loss_jacobians;
+  std::vector<double> residual;
+  std::vector<double> backup;
+};
+
+SlidingWindow::Impl::Impl(const Setup& s, const WindowOptions& o)
+    : setup(s), options(o) {
+  CHECK(ValidateWindowOptions(options).ok());
+  n = setup.state_dim();
+  state_angles = StateAngles(setup.state);
+  auto first = std::make_unique<Block>();
+  first->kind = Block::Kind::kState;
+  first->t = setup.prior_t;
+  first->x.assign(setup.prior_mean.data(),
+                  setup.prior_mean.data() + setup.prior_mean.size());
+  Block* x0 = first.get();
+  states.push_back(std::move(first));
+  AddFactor(Factor::Kind::kPrior,
+            MakeGaussianPrior(setup.prior_mean, setup.prior_cov, state_angles),
+            {x0}, setup.prior_t);
+  sensors.resize(setup.sensors.size());
+  for (size_t i = 0; i < setup.sensors.size(); ++i) {
+    sensors[i].loss.reset(MakeLoss(setup.sensors[i].loss));
+    if (setup.sensors[i].type->num_states == 2) sensors[i].anchor = x0;
+  }
+  dirty = true;  // the prior's state has not been reported
+}
+
+void SlidingWindow::Impl::AddFactor(Factor::Kind kind,
+                                    ceres::CostFunction* cost,
+                                    std::vector<Block*> blocks, double t,
+                                    const ceres::LossFunction* loss,
+                                    const Measurement* row) {
+  auto f = std::make_unique<Factor>();
+  f->kind = kind;
+  f->cost.reset(cost);
+  f->loss = loss;
+  f->blocks = std::move(blocks);
+  f->t = t;
+  if (row != nullptr) f->row = *row;
+  factors.push_back(std::move(f));
+}
+
+void SlidingWindow::Impl::RemoveFactor(const Factor* f) {
+  auto it = std::find_if(
+      factors.begin(), factors.end(),
+      [f](const std::unique_ptr<Factor>& g) { return g.get() == f; });
+  CHECK(it != factors.end());
+  factors.erase(it);
+}
+
+Factor* SlidingWindow::Impl::FindFactor(Factor::Kind kind, const Block* a,
+                                        const Block* b) {
+  for (auto& f : factors) {
+    if (f->kind != kind || f->blocks.empty() || f->blocks[0] != a) continue;
+    if (b == nullptr || (f->blocks.size() > 1 && f->blocks[1] == b)) {
+      return f.get();
+    }
+  }
+  return nullptr;
+}
+
+bool SlidingWindow::Impl::IsAnchor(const Block* state) const {
+  for (const SensorState& s : sensors) {
+    if (s.anchor == state) return true;
+  }
+  return false;
+}
+
+std::string SlidingWindow::Impl::Label(const Block& b) const {
+  switch (b.kind) {
+    case Block::Kind::kState:
+      return "state at t=" + FormatDouble(b.t);
+    case Block::Kind::kWalk:
+      return "bias " + setup.sensors[b.sensor].name +
+             " at t=" + FormatDouble(b.t);
+    case Block::Kind::kBias:
+      return "bias " + setup.sensors[b.sensor].name;
+    case Block::Kind::kScale:
+      return "scale " + setup.sensors[b.sensor].name;
+  }
+  return "block";
+}
+
+Eigen::VectorXd SlidingWindow::Impl::Predict(const Block& from,
+                                             ceres::CostFunction* motion) {
+  // Solve r(x_a, x_b) = 0 for x_b by Newton's method: the motion model's
+  // mean (exact in one step for cv).
+  Eigen::VectorXd xa = Eigen::Map<const Eigen::VectorXd>(from.x.data(), n);
+  Eigen::VectorXd xb = xa;
+  Eigen::VectorXd r(n);
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> b(n,
+                                                                           n);
+  for (int it = 0; it < 6; ++it) {
+    const double* p[] = {xa.data(), xb.data()};
+    double* j[] = {nullptr, b.data()};
+    if (!motion->Evaluate(p, r.data(), j) || !r.allFinite() || !b.allFinite()) {
+      break;
+    }
+    const Eigen::VectorXd step = b.fullPivLu().solve(r);
+    if (!step.allFinite()) break;
+    xb -= step;
+    if (step.norm() <= 1e-12 * (1.0 + xb.norm())) break;
+  }
+  for (int i = 0; i < n; ++i) {
+    if (state_angles[i]) xb[i] = WrapAngle(xb[i]);
+  }
+  return xb;
+}
+
+Block* SlidingWindow::Impl::FindOrInsertState(double t) {
+  auto begin = states.begin() + first_main;
+  auto it = std::lower_bound(
+      begin, states.end(), t,
+      [](const std::unique_ptr<Block>& s, double v) { return s->t < v; });
+  if (it != states.end() && (*it)->t == t) return it->get();
+  CHECK(it != begin) << "a row older than the window was not dropped";
+  Block* a = (it - 1)->get();
+  Block* b = it == states.end() ? nullptr : it->get();
+  auto s = std::make_unique<Block>();
+  s->kind = Block::Kind::kState;
+  s->t = t;
+  ceres::CostFunction* to_new = MakeMotionCost(setup, t - a->t);
+  const Eigen::VectorXd x = Predict(*a, to_new);
+  s->x.assign(x.data(), x.data() + n);
+  Block* added = s.get();
+  if (b != nullptr) {
+    // Between two states: the motion factor a -> b becomes a -> s -> b.
+    const Factor* ab = FindFactor(Factor::Kind::kMotion, a, b);
+    CHECK(ab != nullptr);
+    RemoveFactor(ab);
+    AddFactor(Factor::Kind::kMotion, MakeMotionCost(setup, b->t - t),
+              {added, b}, b->t);
+  }
+  AddFactor(Factor::Kind::kMotion, to_new, {a, added}, t);
+  states.insert(it, std::move(s));
+  return added;
+}
+
+Block* SlidingWindow::Impl::ConstantBlock(int sensor, bool is_scale) {
+  SensorState& ss = sensors[sensor];
+  std::unique_ptr<Block>& slot = is_scale ? ss.scale : ss.bias;
+  if (slot != nullptr) return slot.get();
+  const ParameterSpec& spec =
+      is_scale ? setup.sensors[sensor].scale : setup.sensors[sensor].bias;
+  slot = std::make_unique<Block>();
+  slot->kind = is_scale ? Block::Kind::kScale : Block::Kind::kBias;
+  slot->sensor = sensor;
+  slot->fixed = !spec.estimated();
+  slot->x.assign(spec.value.data(), spec.value.data() + spec.value.size());
+  if (spec.estimated() && spec.has_prior) {
+    AddFactor(Factor::Kind::kParameterPrior,
+              MakeGaussianPrior(spec.value, spec.prior_cov), {slot.get()},
+              kNoTime);
+  }
+  return slot.get();
+}
+
+Block* SlidingWindow::Impl::WalkBlock(int sensor, double t, Block* state) {
+  SensorState& ss = sensors[sensor];
+  const ParameterSpec& spec = setup.sensors[sensor].bias;
+  auto& walk = ss.walk;
+  auto it = std::lower_bound(
+      walk.begin(), walk.end(), t,
+      [](const std::unique_ptr<Block>& b, double v) { return b->t < v; });
+  if (it != walk.end() && (*it)->t == t) return it->get();
+  Block* pred = it == walk.begin() ? nullptr : (it - 1)->get();
+  Block* succ = it == walk.end() ? nullptr : it->get();
+  auto b = std::make_unique<Block>();
+  b->kind = Block::Kind::kWalk;
+  b->t = t;
+  b->sensor = sensor;
+  b->state = state;
+  const Block* start = pred != nullptr ? pred : succ;
+  if (start != nullptr) {
+    b->x = start->x;
+  } else {
+    b->x.assign(spec.value.data(), spec.value.data() + spec.value.size());
+  }
+  Block* added = b.get();
+  if (pred != nullptr) {
+    if (succ != nullptr) {
+      const Factor* ps = FindFactor(Factor::Kind::kWalk, pred, succ);
+      CHECK(ps != nullptr);
+      RemoveFactor(ps);
+    }
+    AddFactor(Factor::Kind::kWalk, MakeRandomWalkFactor(spec.q, t - pred->t),
+              {pred, added}, t);
+  } else if (spec.has_prior) {
+    // The chain's first block carries the prior (as in the batch graph).
+    if (succ != nullptr) {
+      const Factor* prior =
+          FindFactor(Factor::Kind::kParameterPrior, succ, nullptr);
+      if (prior != nullptr) RemoveFactor(prior);
+    }
+    AddFactor(Factor::Kind::kParameterPrior,
+              MakeGaussianPrior(spec.value, spec.prior_cov), {added}, t);
+  }
+  if (succ != nullptr) {
+    AddFactor(Factor::Kind::kWalk, MakeRandomWalkFactor(spec.q, succ->t - t),
+              {added, succ}, succ->t);
+  }
+  walk.insert(it, std::move(b));
+  return added;
+}
+
+void SlidingWindow::Impl::AddMeasurement(
+    const Measurement& m, Block* prev, Block* state,
+    const std::vector<Block*>& parameters) {
+  std::vector<Block*> blocks;
+  double dt = 0.0;
+  if (prev != nullptr) {
+    blocks.push_back(prev);
+    dt = state->t - prev->t;
+  }
+  blocks.push_back(state);
+  blocks.insert(blocks.end(), parameters.begin(), parameters.end());
+  AddFactor(Factor::Kind::kMeasurement, MakeMeasurementCost(setup, m, dt),
+            std::move(blocks), m.t, sensors[m.sensor].loss.get(), &m);
+}
+
+void SlidingWindow::Impl::Drop(const Measurement& m, const std::string& why) {
+  ++counters.rows_dropped;
+  if (options.warn_dropped) {
+    if (drop_warnings < kMaxDropWarnings) {
+      LOG(WARNING) << Status::AtLine(options.source, m.line,
+                                     "row at t=" + FormatDouble(m.t) + " (" +
+                                         setup.sensors[m.sensor].name +
+                                         ") dropped: " + why)
+                          .message();
+    } else if (drop_warnings == kMaxDropWarnings) {
+      LOG(WARNING) << options.source << ": further dropped rows are counted, "
+                   << "not logged";
+    }
+    ++drop_warnings;
+  }
+}
+
+// The hook for chi-square gating (setup key `gate`): a row whose innovation
+// is implausible under the window's prediction is to be rejected here and
+// counted in counters.rows_gated. Not applied yet: every row passes.
+bool SlidingWindow::Impl::PassesGate(const Measurement&) { return true; }
+
+Status SlidingWindow::Impl::Push(const Measurement& m) {
+  const Clock::time_point start = Clock::now();
+  ++counters.rows_pushed;
+  if (m.sensor < 0 || m.sensor >= static_cast<int>(setup.sensors.size()) ||
+      m.dim != setup.sensors[m.sensor].type->dim) {
+    return Status::AtLine(options.source, m.line,
+                          "the row's sensor or number of values does not "
+                          "match the setup");
+  }
+  const SensorSpec& spec = setup.sensors[m.sensor];
+  SensorState& ss = sensors[m.sensor];
+  if (!std::isfinite(m.t) || m.t < setup.prior_t) {
+    return Status::AtLine(options.source, m.line,
+                          "time " + FormatDouble(m.t) +
+                              " is before the prior's time " +
+                              FormatDouble(setup.prior_t));
+  }
+  const double oldest = states[first_main]->t;
+  if (m.t < oldest) {
+    Drop(m, "older than the window's oldest state (t=" + FormatDouble(oldest) +
+                ")");
+    push_seconds += SecondsSince(start);
+    return Status::Ok();
+  }
+  if (!PassesGate(m)) {
+    ++counters.rows_gated;
+    push_seconds += SecondsSince(start);
+    return Status::Ok();
+  }
+  // Exact duplicates count the same information twice (ReadLog rejects
+  // them too).
+  for (const auto& f : factors) {
+    if (f->kind == Factor::Kind::kMeasurement && f->row.t == m.t &&
+        f->row.sensor == m.sensor && std::equal(m.y, m.y + m.dim, f->row.y)) {
+      return Status::AtLine(options.source, m.line,
+                            "duplicate of line " + std::to_string(f->row.line) +
+                                " (same time, sensor and values)");
+    }
+  }
+  auto empty_interval = [&]() {
+    return Status::AtLine(
+        options.source, m.line,
+        "sensor '" + spec.name + "' (" + spec.type->name +
+            ") measures over the interval since its previous row (or the "
+            "prior's time), and this row's interval is empty");
+  };
+  // Integrated types: the interval's start, and the later row whose
+  // interval this row splits, if it arrived out of order.
+  Block* prev = nullptr;
+  Factor* split = nullptr;
+  if (spec.type->num_states == 2) {
+    if (!ss.has_rows || m.t > ss.last_row_t) {
+      prev = ss.anchor;
+      if (prev->t == m.t) return empty_interval();
+    } else if (m.t == ss.last_row_t) {
+      return empty_interval();
+    } else {
+      for (auto& f : factors) {
+        if (f->kind == Factor::Kind::kMeasurement &&
+            f->row.sensor == m.sensor && f->row.t > m.t &&
+            (split == nullptr || f->row.t < split->row.t)) {
+          split = f.get();
+        }
+      }
+      if (split == nullptr || split->blocks[0]->t > m.t) {
+        Drop(m, "its interval of sensor '" + spec.name +
+                    "' has already been marginalised");
+        push_seconds += SecondsSince(start);
+        return Status::Ok();
+      }
+      prev = split->blocks[0];
+      if (prev->t == m.t) return empty_interval();
+    }
+  }
+  // Random-walk biases: a row before the live part of the chain would split
+  // a random-walk factor that has already been marginalised.
+  if (spec.bias.model == ParameterModel::kRandomWalk && ss.walk_marginalized &&
+      (ss.walk.empty() || m.t < ss.walk.front()->t)) {
+    Drop(m, "the bias random walk of sensor '" + spec.name +
+                "' has already been marginalised there");
+    push_seconds += SecondsSince(start);
+    return Status::Ok();
+  }
+
+  Block* state = FindOrInsertState(m.t);
+  std::vector<Block*> parameters;
+  if (spec.bias.model == ParameterModel::kConstant) {
+    parameters.push_back(ConstantBlock(m.sensor, false));
+  } else if (spec.bias.model == ParameterModel::kRandomWalk) {
+    parameters.push_back(WalkBlock(m.sensor, m.t, state));
+  }
+  if (spec.scale.enabled()) parameters.push_back(ConstantBlock(m.sensor, true));
+  AddMeasurement(m, prev, state, parameters);
+  if (split != nullptr) {
+    // The later row now measures from this one: rebuild its factor.
+    const Measurement later = split->row;
+    Block* later_state = split->blocks[1];
+    const std::vector<Block*> later_parameters(split->blocks.begin() + 2,
+                                               split->blocks.end());
+    RemoveFactor(split);
+    AddMeasurement(later, state, later_state, later_parameters);
+  }
+  if (spec.type->num_states == 2 && (!ss.has_rows || m.t > ss.last_row_t)) {
+    ss.anchor = state;
+    ss.last_row_t = m.t;
+  }
+  ss.has_rows = true;
+  ++counters.rows_used;
+  dirty = true;
+  push_seconds += SecondsSince(start);
+  return Status::Ok();
+}
+
+Status SlidingWindow::Impl::Linearize(WindowQr* out, double t_limit,
+                                      double* cost) {
+  *cost = 0.0;
+  for (const auto& f : factors) {
+    if (f->t > t_limit) continue;
+    const int num_blocks = static_cast<int>(f->blocks.size());
+    const int m = f->cost->num_residuals();
+    if (static_cast<int>(jac_buffers.size()) < num_blocks) {
+      jac_buffers.resize(num_blocks);
+    }
+    params.resize(num_blocks);
+    jac_ptrs.assign(num_blocks, nullptr);
+    jac_blocks.clear();
+    jac_const.clear();
+    loss_jacobians.clear();
+    for (int k = 0; k < num_blocks; ++k) {
+      Block* b = f->blocks[k];
+      params[k] = b->x.data();
+      if (b->order < 0) continue;
+      jac_buffers[k].resize(static_cast<size_t>(m) * b->size());
+      jac_ptrs[k] = jac_buffers[k].data();
+      jac_blocks.push_back(b->order);
+      jac_const.push_back(jac_ptrs[k]);
+      loss_jacobians.emplace_back(jac_ptrs[k], b->size());
+    }
+    residual.resize(m);
+    if (!f->cost->Evaluate(params.data(), residual.data(), jac_ptrs.data())) {
+      return Status::Error("a cost could not be evaluated");
+    }
+    for (int k = 0; k < num_blocks; ++k) {
+      if (jac_ptrs[k] == nullptr) continue;
+      for (size_t i = 0; i < jac_buffers[k].size(); ++i) {
+        if (!std::isfinite(jac_buffers[k][i])) {
+          return Status::Error("a Jacobian is not finite at " +
+                               Label(*f->blocks[k]));
+        }
+      }
+    }
+    double c = 0.0;
+    if (f->loss != nullptr) {
+      c = ApplyLoss(*f->loss, m, residual.data(), loss_jacobians);
+    } else {
+      for (int i = 0; i < m; ++i) c += 0.5 * residual[i] * residual[i];
+    }
+    if (!std::isfinite(c)) return Status::Error("a residual is not finite");
+    *cost += c;
+    if (!jac_blocks.empty()) {
+      out->AddRows(static_cast<int>(jac_blocks.size()), jac_blocks.data(),
+                   jac_const.data(), residual.data(), m);
+    }
+  }
+  return Status::Ok();
+}
+
+Status SlidingWindow::Impl::EvaluateCost(double* cost) {
+  *cost = 0.0;
+  for (const auto& f : factors) {
+    const int m = f->cost->num_residuals();
+    params.resize(f->blocks.size());
+    for (size_t k = 0; k < f->blocks.size(); ++k) {
+      params[k] = f->blocks[k]->x.data();
+    }
+    residual.resize(m);
+    if (!f->cost->Evaluate(params.data(), residual.data(), nullptr)) {
+      *cost = std::numeric_limits<double>::infinity();
+      return Status::Ok();
+    }
+    double s = 0.0;
+    for (int i = 0; i < m; ++i) s += residual[i] * residual[i];
+    if (f->loss != nullptr) {
+      double rho[3];
+      f->loss->Evaluate(s, rho);
+      s = rho[0];
+    }
+    *cost += 0.5 * s;
+  }
+  if (!std::isfinite(*cost)) *cost = std::numeric_limits<double>::infinity();
+  return Status::Ok();
+}
+
+void SlidingWindow::Impl::Apply(const Eigen::VectorXd& dx, double scale) {
+  for (Block* b : order) {
+    const int o = qr.offset(b->order);
+    for (int i = 0; i < b->size(); ++i) b->x[i] += scale * dx[o + i];
+    if (b->kind == Block::Kind::kState) {
+      for (int i = 0; i < n; ++i) {
+        if (state_angles[i]) b->x[i] = WrapAngle(b->x[i]);
+      }
+    }
+  }
+}
+
+Status SlidingWindow::Impl::Undetermined(int bad_block, int component) const {
+  const std::string label = bad_block < static_cast<int>(order.size())
+                                ? Label(*order[bad_block])
+                                : "a block";
+  return Status::Error(label +
+                       " is not determined by the data and priors "
+                       "(component " +
+                       std::to_string(component + 1) + ")");
+}
+
+Status SlidingWindow::Impl::SolveSquareRoot(Eigen::VectorXd* applied) {
+  const double inf = std::numeric_limits<double>::infinity();
+  Eigen::VectorXd dx;
+  for (int it = 0; it < options.max_iterations; ++it) {
+    ++counters.iterations;
+    qr.Reset(sizes, num_leaving);
+    double cost0 = 0.0;
+    FGS_RETURN_IF_ERROR(Linearize(&qr, inf, &cost0));
+    int bad = 0, component = 0;
+    if (!qr.Factorize(&bad, &component)) return Undetermined(bad, component);
+    qr.Step(&dx);
+    if (!dx.allFinite()) return Status::Error("the step is not finite");
+    const double predicted = qr.PredictedDecrease();
+    backup.clear();
+    for (Block* b : order)
+      backup.insert(backup.end(), b->x.begin(), b->x.end());
+    auto restore = [&]() {
+      size_t k = 0;
+      for (Block* b : order) {
+        std::copy(backup.begin() + k, backup.begin() + k + b->size(),
+                  b->x.begin());
+        k += b->size();
+      }
+    };
+    Apply(dx, 1.0);
+    *applied = dx;
+    if (predicted <= 1e-12 * (1.0 + cost0)) return Status::Ok();
+    double cost1 = 0.0;
+    FGS_RETURN_IF_ERROR(EvaluateCost(&cost1));
+    if (std::abs((cost0 - cost1) - predicted) <= options.model_tolerance) {
+      return Status::Ok();
+    }
+    if (!(cost1 < cost0)) {
+      // The full step went uphill: halve it until it does not.
+      double scale = 1.0;
+      bool better = false;
+      for (int h = 0; h < 12 && !better; ++h) {
+        scale *= 0.5;
+        restore();
+        Apply(dx, scale);
+        double c = 0.0;
+        FGS_RETURN_IF_ERROR(EvaluateCost(&c));
+        better = c < cost0;
+      }
+      if (!better) {
+        restore();
+        applied->setZero(dx.size());
+        return Status::Ok();  // no descent: the point is a minimum here
+      }
+      *applied = scale * dx;
+    }
+  }
+  ++counters.unconverged_steps;
+  return Status::Ok();
+}
+
+Status SlidingWindow::Impl::SolveCeres() {
+  ceres::Problem::Options po;
+  po.cost_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
+  ceres::Problem problem(po);
+  std::vector<double*> blocks;
+  for (const auto& f : factors) {
+    blocks.clear();
+    for (Block* b : f->blocks) blocks.push_back(b->x.data());
+    problem.AddResidualBlock(f->cost.get(),
+                             const_cast<ceres::LossFunction*>(f->loss), blocks);
+    for (Block* b : f->blocks) {
+      if (b->fixed) problem.SetParameterBlockConstant(b->x.data());
+    }
+  }
+  ceres::Solver::Options so;
+  so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+  so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+  so.max_num_iterations = options.max_iterations * 4;
+  so.initial_trust_region_radius = 1e8;
+  so.function_tolerance = 1e-12;
+  so.gradient_tolerance = 1e-12;
+  so.parameter_tolerance = 1e-12;
+  so.logging_type = ceres::SILENT;
+  ceres::Solver::Summary summary;
+  ceres::Solve(so, &problem, &summary);
+  counters.iterations += static_cast<int64_t>(summary.iterations.size());
+  if (summary.termination_type == ceres::FAILURE ||
+      !std::isfinite(summary.final_cost)) {
+    return Status::Error("the solver failed: " + summary.message);
+  }
+  if (summary.termination_type != ceres::CONVERGENCE) {
+    ++counters.unconverged_steps;
+  }
+  for (Block* b : order) {
+    if (b->kind != Block::Kind::kState) continue;
+    for (int i = 0; i < n; ++i) {
+      if (state_angles[i]) b->x[i] = WrapAngle(b->x[i]);
+    }
+  }
+  // The factorisation at the solution, for covariances and marginalisation.
+  double cost = 0.0;
+  FGS_RETURN_IF_ERROR(
+      Linearize(&qr, std::numeric_limits<double>::infinity(), &cost));
+  int bad = 0, component = 0;
+  if (!qr.Factorize(&bad, &component)) return Undetermined(bad, component);
+  return Status::Ok();
+}
+
+WindowEstimate SlidingWindow::Impl::EstimateOf(const Block& state,
+                                               const Eigen::MatrixXd& P) const {
+  WindowEstimate e;
+  e.t = state.t;
+  e.x = Eigen::Map<const Eigen::VectorXd>(state.x.data(), n);
+  for (int i = 0; i < n; ++i) {
+    if (state_angles[i]) e.x[i] = WrapAngle(e.x[i]);
+  }
+  e.P = P;
+  return e;
+}
+
+Status SlidingWindow::Impl::FilteredAt(Block* state, WindowEstimate* estimate) {
+  // The factors whose data are no later than the state's time, and every
+  // block they touch (a marginal prior may reach a later block; it then
+  // enters through the prior alone, which is its marginal).
+  const double t = state->t;
+  std::vector<Block*> blocks;
+  for (const auto& f : factors) {
+    if (f->t > t) continue;
+    for (Block* b : f->blocks) {
+      if (!b->fixed) blocks.push_back(b);
+    }
+  }
+  std::sort(blocks.begin(), blocks.end());
+  blocks.erase(std::unique(blocks.begin(), blocks.end()), blocks.end());
+  std::stable_sort(blocks.begin(), blocks.end(),
+                   [](const Block* a, const Block* b) {
+                     const bool ca = a->t == kNoTime, cb = b->t == kNoTime;
+                     if (ca != cb) return cb;  // constants last
+                     return TimeOrder(a, b);
+                   });
+  // Save the main factorisation's order, and number the subset.
+  std::vector<int> saved;
+  for (Block* b : order) saved.push_back(b->order);
+  for (Block* b : order) b->order = -1;
+  std::vector<int> sub_sizes;
+  for (size_t i = 0; i < blocks.size(); ++i) {
+    blocks[i]->order = static_cast<int>(i);
+    sub_sizes.push_back(blocks[i]->size());
+  }
+  sub_qr.Reset(sub_sizes);
+  double cost = 0.0;
+  Status status = Linearize(&sub_qr, t, &cost);
+  int bad = 0, component = 0;
+  if (status.ok() && !sub_qr.Factorize(&bad, &component)) {
+    status = Status::Error(
+        Label(*blocks[bad]) +
+        " is not determined by the rows up to t=" + FormatDouble(t));
+  }
+  if (status.ok()) {
+    Eigen::VectorXd dx;
+    sub_qr.Step(&dx);
+    *estimate = EstimateOf(*state, sub_qr.MarginalCovariance(state->order));
+    estimate->x += dx.segment(sub_qr.offset(state->order), n);
+    for (int i = 0; i < n; ++i) {
+      if (state_angles[i]) estimate->x[i] = WrapAngle(estimate->x[i]);
+    }
+  }
+  for (Block* b : blocks) b->order = -1;
+  for (size_t i = 0; i < order.size(); ++i) order[i]->order = saved[i];
+  return status;
+}
+
+void SlidingWindow::Impl::Marginalize(const std::vector<Block*>& leaving,
+                                      const Eigen::VectorXd& applied) {
+  // The prior the leaving blocks leave on the rest, moved from the
+  // linearisation point to the current values x:  r0 = r + J dx_applied,
+  // so that r0 + J (x' - x) = r + J (x' - x_lin).
+  std::vector<int> carried;
+  Eigen::MatrixXd J;
+  Eigen::VectorXd r;
+  if (qr.CarriedRows(&carried, &J, &r)) {
+    std::vector<LinearFactor::Block> lblocks;
+    std::vector<Block*> blocks;
+    int col = 0;
+    for (int c : carried) {
+      Block* b = order[c];
+      const int s = b->size();
+      LinearFactor::Block lb;
+      lb.jacobian = J.middleCols(col, s);
+      lb.x0 = Eigen::Map<const Eigen::VectorXd>(b->x.data(), s);
+      if (b->kind == Block::Kind::kState) lb.is_angle = state_angles;
+      r.noalias() += lb.jacobian * applied.segment(qr.offset(c), s);
+      lblocks.push_back(std::move(lb));
+      blocks.push_back(b);
+      col += s;
+    }
+    AddFactor(Factor::Kind::kMarginal, new LinearFactor(std::move(lblocks), r),
+              std::move(blocks), kNoTime);
+  }
+  auto is_leaving = [&](const Block* b) {
+    return std::find(leaving.begin(), leaving.end(), b) != leaving.end();
+  };
+  factors.erase(std::remove_if(factors.begin(), factors.end(),
+                               [&](const std::unique_ptr<Factor>& f) {
+                                 for (const Block* b : f->blocks) {
+                                   if (is_leaving(b)) return true;
+                                 }
+                                 return false;
+                               }),
+                factors.end());
+  for (SensorState& ss : sensors) {
+    for (auto& w : ss.walk) {
+      if (w->state != nullptr && is_leaving(w->state)) w->state = nullptr;
+    }
+    const size_t before = ss.walk.size();
+    ss.walk.erase(std::remove_if(ss.walk.begin(), ss.walk.end(),
+                                 [&](const std::unique_ptr<Block>& w) {
+                                   return is_leaving(w.get());
+                                 }),
+                  ss.walk.end());
+    if (ss.walk.size() != before) ss.walk_marginalized = true;
+  }
+  const size_t before = states.size();
+  states.erase(std::remove_if(states.begin(), states.end(),
+                              [&](const std::unique_ptr<Block>& s) {
+                                return is_leaving(s.get());
+                              }),
+               states.end());
+  counters.states_marginalized += static_cast<int64_t>(before - states.size());
+}
+
+Status SlidingWindow::Impl::Process() {
+  filtered.clear();
+  departed.clear();
+  if (!dirty) return Status::Ok();
+  const Clock::time_point start = Clock::now();
+  const int num = static_cast<int>(states.size());
+  const double newest_t = states.back()->t;
+  // The window after this step: states [new_first, num).
+  int new_first = first_main;
+  if (options.lag >= 0.0) {
+    while (new_first < num - 1 &&
+           states[new_first]->t < newest_t - options.lag) {
+      ++new_first;
+    }
+  } else {
+    new_first = std::max(first_main, num - options.states);
+  }
+  const double window_start = states[new_first]->t;
+  // What is marginalised: the states before the window that no pending
+  // interval starts at, and the random-walk blocks whose state has gone,
+  // except each chain's newest.
+  std::vector<Block*> leaving;
+  for (int i = 0; i < new_first; ++i) {
+    if (!IsAnchor(states[i].get())) leaving.push_back(states[i].get());
+  }
+  for (SensorState& ss : sensors) {
+    for (size_t k = 0; k + 1 < ss.walk.size(); ++k) {
+      Block* w = ss.walk[k].get();
+      if (w->state == nullptr || w->state->t < window_start) {
+        leaving.push_back(w);
+      }
+    }
+  }
+  std::sort(leaving.begin(), leaving.end(), TimeOrder);
+  // The elimination order: the leaving blocks, the rest by time, then the
+  // constant biases and scales.
+  order = leaving;
+  std::vector<Block*> rest;
+  for (auto& s : states) {
+    if (std::find(leaving.begin(), leaving.end(), s.get()) == leaving.end()) {
+      rest.push_back(s.get());
+    }
+  }
+  for (SensorState& ss : sensors) {
+    for (auto& w : ss.walk) {
+      if (std::find(leaving.begin(), leaving.end(), w.get()) == leaving.end()) {
+        rest.push_back(w.get());
+      }
+    }
+  }
+  std::sort(rest.begin(), rest.end(), TimeOrder);
+  order.insert(order.end(), rest.begin(), rest.end());
+  for (SensorState& ss : sensors) {
+    for (Block* c : {ss.bias.get(), ss.scale.get()}) {
+      if (c == nullptr) continue;
+      c->order = -1;
+      if (!c->fixed) order.push_back(c);
+    }
+  }
+  sizes.clear();
+  for (size_t i = 0; i < order.size(); ++i) {
+    order[i]->order = static_cast<int>(i);
+    sizes.push_back(order[i]->size());
+  }
+  num_leaving = static_cast<int>(leaving.size());
+  qr.Reset(sizes, num_leaving);
+
+  Eigen::VectorXd applied = Eigen::VectorXd::Zero(qr.dim());
+  if (options.solver == WindowOptions::Solver::kCeres) {
+    FGS_RETURN_IF_ERROR(SolveCeres());
+  } else {
+    FGS_RETURN_IF_ERROR(SolveSquareRoot(&applied));
+  }
+
+  // The newest state's filtered estimate, and those of states completed
+  // since the last report (inserted by out-of-order rows).
+  Block* last = states.back().get();
+  for (auto& s : states) {
+    if (s->t <= reported_t) continue;
+    WindowEstimate e;
+    if (s.get() == last) {
+      e = EstimateOf(*s, qr.MarginalCovariance(s->order));
+      newest = e;
+      has_newest = true;
+    } else {
+      FGS_RETURN_IF_ERROR(FilteredAt(s.get(), &e));
+    }
+    filtered.push_back(std::move(e));
+  }
+  reported_t = last->t;
+  // The states leaving the window: the fixed-lag smoothed estimates.
+  for (int i = first_main; i < new_first; ++i) {
+    departed.push_back(
+        EstimateOf(*states[i], qr.MarginalCovariance(states[i]->order)));
+  }
+
+  if (!leaving.empty()) Marginalize(leaving, applied);
+  first_main = 0;
+  while (states[first_main]->t < window_start) ++first_main;
+  for (Block* b : order) b->order = -1;
+  order.clear();
+  ++counters.steps;
+  dirty = false;
+  latency.Add(push_seconds + SecondsSince(start));
+  push_seconds = 0.0;
+  return Status::Ok();
+}
+
+Status SlidingWindow::Impl::WindowEstimates(
+    std::vector<WindowEstimate>* estimates) {
+  estimates->clear();
+  order.clear();
+  for (auto& s : states) order.push_back(s.get());
+  for (SensorState& ss : sensors) {
+    for (auto& w : ss.walk) order.push_back(w.get());
+  }
+  std::sort(order.begin(), order.end(), TimeOrder);
+  for (SensorState& ss : sensors) {
+    for (Block* c : {ss.bias.get(), ss.scale.get()}) {
+      if (c != nullptr && !c->fixed) order.push_back(c);
+    }
+  }
+  sizes.clear();
+  for (size_t i = 0; i < order.size(); ++i) {
+    order[i]->order = static_cast<int>(i);
+    sizes.push_back(order[i]->size());
+  }
+  qr.Reset(sizes);
+  double cost = 0.0;
+  Status status =
+      Linearize(&qr, std::numeric_limits<double>::infinity(), &cost);
+  int bad = 0, component = 0;
+  if (status.ok() && !qr.Factorize(&bad, &component)) {
+    status = Undetermined(bad, component);
+  }
+  if (status.ok()) {
+    Eigen::VectorXd dx;
+    qr.Step(&dx);
+    for (size_t i = first_main; i < states.size(); ++i) {
+      const Block& s = *states[i];
+      WindowEstimate e = EstimateOf(s, qr.MarginalCovariance(s.order));
+      e.x += dx.segment(qr.offset(s.order), n);
+      for (int c = 0; c < n; ++c) {
+        if (state_angles[c]) e.x[c] = WrapAngle(e.x[c]);
+      }
+      estimates->push_back(std::move(e));
+    }
+  }
+  for (Block* b : order) b->order = -1;
+  order.clear();
+  return status;
+}
+
+SlidingWindow::SlidingWindow(const Setup& setup, const WindowOptions& options)
+    : impl_(std::make_unique<Impl>(setup, options)) {}
+SlidingWindow::~SlidingWindow() = default;
+
+Status SlidingWindow::Push(const Measurement& row) { return impl_->Push(row); }
+Status SlidingWindow::Process() { return impl_->Process(); }
+const std::vector<WindowEstimate>& SlidingWindow::filtered() const {
+  return impl_->filtered;
+}
+const std::vector<WindowEstimate>& SlidingWindow::departed() const {
+  return impl_->departed;
+}
+bool SlidingWindow::has_newest() const { return impl_->has_newest; }
+const WindowEstimate& SlidingWindow::newest() const { return impl_->newest; }
+Status SlidingWindow::WindowEstimates(std::vector<WindowEstimate>* estimates) {
+  return impl_->WindowEstimates(estimates);
+}
+double SlidingWindow::newest_time() const { return impl_->states.back()->t; }
+double SlidingWindow::oldest_time() const {
+  return impl_->states[impl_->first_main]->t;
+}
+int SlidingWindow::num_states() const {
+  return static_cast<int>(impl_->states.size()) - impl_->first_main;
+}
+const WindowCounters& SlidingWindow::counters() const {
+  return impl_->counters;
+}
+const LatencyHistogram& SlidingWindow::latency() const {
+  return impl_->latency;
+}
+
+}  // namespace fgs

@@ -1,0 +1,158 @@
+// The sliding-window (fixed-lag) smoother: measurements are pushed as they
+// arrive, a window of the newest states is solved, and a state that leaves
+// the window is marginalised exactly into a linear prior on the states that
+// remain (docs/window.md gives the design in full).
+//
+// A real-time loop:
+//
+//   SlidingWindow window(setup, options);
+//   for each row:
+//     if (row.t > window.newest_time()) {   // the previous time is complete
+//       window.Process();
+//       use window.filtered(), window.departed();
+//     }
+//     window.Push(row);
+//   window.Process();  ... window.WindowEstimates(&rest);
+//
+// The graph is the batch smoother's (problems/factor_graph.h) restricted to
+// the window: a state at the prior's time and at every distinct row time,
+// motion factors between consecutive states, the Ceres measurement costs,
+// random-walk bias states at their sensor's row times, constant biases and
+// scales for the whole run. Each Process() linearises every factor of the
+// window at the current estimate (the previous solution, and a motion-model
+// prediction for new states), and takes Gauss-Newton steps on the window's
+// square-root information form (solver/window_qr.h) until the step's actual
+// cost change matches the linear model's.
+//
+// Marginalisation. The states that leave are eliminated first in that same
+// factorisation; the rows they carry to the rest are the Schur complement of
+// the leaving blocks in square-root form, kept as a LinearFactor
+//   r0 + sum_i J_i (x_i - x0_i)
+// on the blocks they touched. It stays linearised where it was made (first
+// estimate Jacobians): in a linear problem the window is then exactly the
+// Kalman filter (newest state) and the fixed-lag smoother (leaving state).
+//
+// Rows: a row at the time of a state in the window shares it; a row between
+// two states of the window inserts a state (the motion factor between them is
+// replaced by two); a row older than the window's oldest state, or inside an
+// interval whose factor has already been marginalised, is dropped with a
+// warning and counted. Random-walk bias states leave with the state they sit
+// at (each sensor's newest one stays until the next arrives, since the next
+// random-walk factor needs it); the start state of an integrated sensor's
+// pending interval stays likewise. Memory is bounded by the window.
+
+#ifndef FGS_SOLVER_SLIDING_WINDOW_H_
+#define FGS_SOLVER_SLIDING_WINDOW_H_
+
+#include <cstdint>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "Eigen/Core"
+#include "problems/log.h"
+#include "problems/setup.h"
+#include "problems/status.h"
+#include "solver/window_latency.h"
+
+namespace fgs {
+
+struct WindowOptions {
+  // The window: the newest `states` states (>= 1), or, when lag >= 0, every
+  // state within `lag` seconds of the newest. Exactly one of the two.
+  int states = 0;
+  double lag = -1.0;
+
+  enum class Solver {
+    kSquareRoot,  // Gauss-Newton on the window's square-root form (default)
+    kCeres,       // ceres::Solve on a problem rebuilt every step (reference)
+  };
+  Solver solver = Solver::kSquareRoot;
+  // Gauss-Newton iterations per step at most.
+  int max_iterations = 5;
+  // A step is final when the cost it reaches differs from the linearised
+  // model's prediction by at most this much (cost = chi-square / 2): the
+  // next step would then move the estimate by about sqrt(2 tol) standard
+  // deviations at most. Linear problems stop after one step.
+  double model_tolerance = 1e-4;
+  // The log's name in messages ("log.csv:12: ...").
+  std::string source = "log";
+  // Log a warning for each dropped row (the first 100; then count only).
+  bool warn_dropped = true;
+};
+
+// An error if the options are out of range.
+Status ValidateWindowOptions(const WindowOptions& options);
+
+struct WindowEstimate {
+  double t = 0.0;
+  Eigen::VectorXd x;  // angles wrapped to (-pi, pi]
+  Eigen::MatrixXd P;
+};
+
+struct WindowCounters {
+  int64_t rows_pushed = 0;        // Push() calls
+  int64_t rows_used = 0;          // rows that became factors
+  int64_t rows_dropped = 0;       // older than the window: dropped
+  int64_t rows_gated = 0;         // rejected by their sensor's gate (hook)
+  int64_t steps = 0;              // Process() calls that solved
+  int64_t iterations = 0;         // linearisations of the window
+  int64_t unconverged_steps = 0;  // stopped at max_iterations
+  int64_t states_marginalized = 0;
+};
+
+class SlidingWindow {
+ public:
+  // The setup must have been validated (LoadSetup / ParseSetup).
+  SlidingWindow(const Setup& setup, const WindowOptions& options);
+  ~SlidingWindow();
+  SlidingWindow(const SlidingWindow&) = delete;
+  SlidingWindow& operator=(const SlidingWindow&) = delete;
+
+  // Adds a row: a factor (and a state if the row's time is new). Rows older
+  // than the window are dropped, counted and Ok. Errors, as one line naming
+  // options.source and the row's line: a time before the prior's, a
+  // duplicate of a row in the window, an empty interval for an integrated
+  // sensor (as the batch smoother rejects them).
+  Status Push(const Measurement& row);
+
+  // Solves the window with every row pushed so far, then marginalises the
+  // states beyond the window. Afterwards filtered(), departed() and newest()
+  // describe this step. Nothing to do (no new rows) is Ok with both empty.
+  Status Process();
+
+  // The filtered estimate (given the rows at times <= t) of every state
+  // first completed by this Process(), oldest first: the newest state, and
+  // any state inserted by an out-of-order row since the last Process() whose
+  // time is later than every time reported before.
+  const std::vector<WindowEstimate>& filtered() const;
+  // The states that left the window in this Process(), oldest first, each
+  // with its estimate given every row up to the newest time: the fixed-lag
+  // smoothed estimate.
+  const std::vector<WindowEstimate>& departed() const;
+  // The newest state's estimate after the last Process() (false before).
+  bool has_newest() const;
+  const WindowEstimate& newest() const;
+
+  // The smoothed estimate of every state still in the window, oldest first
+  // (at the end of a run: with departed(), every state appears once).
+  Status WindowEstimates(std::vector<WindowEstimate>* estimates);
+
+  // The newest state's time (the prior's at the start).
+  double newest_time() const;
+  // The oldest state's time in the window: rows before it are dropped.
+  double oldest_time() const;
+  int num_states() const;  // in the window
+
+  const WindowCounters& counters() const;
+  // Per step: the Push() calls since the previous Process() and Process().
+  const LatencyHistogram& latency() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace fgs
+
+#endif  // FGS_SOLVER_SLIDING_WINDOW_H_
