@@ -2,6 +2,8 @@
 
 #include <cstdlib>
 #include <iostream>
+#include <mutex>
+#include <string>
 #include <vector>
 
 #include "gflags/gflags.h"
@@ -10,6 +12,62 @@
 namespace fgs {
 namespace {
 std::string program_name = "fgs";
+
+// glog output (fgs' own warnings, and Ceres' when an evaluation fails) is
+// held back until the program ends: after a success it is printed, one
+// "<program>: warning: ..." line per message; after a failure Fail() drops
+// it, so that an error is always exactly one line on stderr. With --v=1 or
+// more, glog prints everything to stderr as it comes instead.
+class DeferredLog : public google::LogSink {
+ public:
+  void send(google::LogSeverity severity, const char* /*full_filename*/,
+            const char* /*base_filename*/, int /*line*/,
+            const google::LogMessageTime& /*time*/, const char* message,
+            size_t length) override {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (dropped_) return;
+    if (lines_.size() >= kMaxLines) {
+      ++skipped_;
+      return;
+    }
+    std::string text(message, length);
+    for (char& c : text) {
+      if (c == '\n' || c == '\r') c = ' ';
+    }
+    lines_.push_back(
+        (severity >= google::GLOG_WARNING ? "warning: " : "") + text);
+  }
+  void Drop() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    dropped_ = true;
+    lines_.clear();
+  }
+  void Flush() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (const std::string& line : lines_) {
+      std::cerr << program_name << ": " << line << "\n";
+    }
+    if (skipped_ > 0) {
+      std::cerr << program_name << ": warning: " << skipped_
+                << " more log messages not shown\n";
+    }
+    lines_.clear();
+    std::cerr.flush();
+  }
+
+ private:
+  static constexpr size_t kMaxLines = 100;
+  std::mutex mutex_;
+  std::vector<std::string> lines_;
+  size_t skipped_ = 0;
+  bool dropped_ = false;
+};
+
+DeferredLog& Log() {
+  static DeferredLog* log = new DeferredLog;  // never destroyed: glog holds it
+  return *log;
+}
+
 }  // namespace
 
 void InitProgram(const char* usage, int* argc, char*** argv) {
@@ -37,14 +95,38 @@ void InitProgram(const char* usage, int* argc, char*** argv) {
   }
   gflags::SetVersionString("0.1.0");
   gflags::ParseCommandLineFlags(argc, argv, /*remove_flags=*/true);
-  FLAGS_logtostderr = true;
   google::InitGoogleLogging((*argv)[0]);
+  if (FLAGS_v > 0) {
+    FLAGS_logtostderr = true;
+    return;
+  }
+  FLAGS_logtostderr = false;
+  FLAGS_alsologtostderr = false;
+  FLAGS_stderrthreshold = google::GLOG_FATAL;  // a crash still says why
+  for (int severity = 0; severity < google::NUM_SEVERITIES; ++severity) {
+    google::SetLogDestination(severity, "");  // no log files
+  }
+  google::AddLogSink(&Log());
+  std::atexit([] { Log().Flush(); });
 }
 
 int Fail(const Status& status) {
+  Log().Drop();
+  // One line of printable text: control characters (from a binary file's
+  // bytes quoted in the message) become '?', and a very long message (a
+  // long field quoted) keeps its start, with the file and line, and its end,
+  // with the fault.
   std::string message = status.message();
   for (char& c : message) {
-    if (c == '\n' || c == '\r') c = ' ';
+    if (c == '\n' || c == '\r' || c == '\t') {
+      c = ' ';
+    } else if (static_cast<unsigned char>(c) < 0x20 || c == 0x7f) {
+      c = '?';
+    }
+  }
+  if (message.size() > 1000) {
+    message = message.substr(0, 600) + " ... " +
+              message.substr(message.size() - 300);
   }
   std::cerr << program_name << ": error: " << message << std::endl;
   return 1;

@@ -1,5 +1,6 @@
 // fgs_simulate: a true trajectory and measurements for a setup.
 
+#include <cmath>
 #include <iostream>
 
 #include "apps/app_util.h"
@@ -29,11 +30,22 @@ int main(int argc, char** argv) {
   fgs::Status s = fgs::NoPositionalArguments(argc, argv);
   if (s.ok()) s = fgs::RequireFlags({{"setup", FLAGS_setup}, {"log", FLAGS_log}, {"truth", FLAGS_truth}});
   if (!s.ok()) return Fail(s);
-  if (!(FLAGS_duration > 0.0) || FLAGS_duration > 1e7) {
-    return Fail(fgs::Status::Error("--duration must be in (0, 1e7] seconds"));
+  // The truth is integrated in steps of 5 ms: 1e6 s is 2e8 steps, about a
+  // minute; 1e7 s would take ten.
+  if (!(FLAGS_duration > 0.0) || FLAGS_duration > 1e6) {
+    return Fail(fgs::Status::Error("--duration must be in (0, 1e6] seconds"));
   }
   fgs::Setup setup;
   if (s = fgs::LoadSetup(FLAGS_setup, &setup); !s.ok()) return Fail(s);
+  // Bound the memory: at most 5e7 rows in all (a few GB), not per sensor.
+  double total_rows = 0.0;
+  for (const fgs::SensorSpec& sensor : setup.sensors) total_rows += FLAGS_duration * sensor.rate;
+  if (total_rows > 5e7) {
+    return Fail(fgs::Status::AtLine(FLAGS_setup, 0,
+                                    "--duration times the sensors' rates gives " +
+                                        fgs::FormatDouble(std::round(total_rows)) +
+                                        " rows, more than 5e7: lower the rates or the duration"));
+  }
   fgs::Simulation sim;
   if (s = fgs::Simulate(setup, FLAGS_duration, FLAGS_seed, &sim); !s.ok()) return Fail(s);
   if (sim.rows.empty()) {

@@ -1,8 +1,11 @@
 #include "problems/csv.h"
 
+#include <sys/stat.h>
+
 #include <cerrno>
 #include <cmath>
 #include <cstdlib>
+#include <cstring>
 
 namespace fgs {
 namespace {
@@ -36,30 +39,60 @@ std::vector<std::string> SplitCsvLine(const std::string& line) {
 
 bool ParseFiniteDouble(const std::string& field, double* value) {
   if (field.empty()) return false;
+  // Decimal numbers only: strtod would also take hexadecimal ("0x1p3"),
+  // "inf", "nan" and leading blanks.
+  for (const char c : field) {
+    if (!((c >= '0' && c <= '9') || c == '.' || c == '-' || c == '+' ||
+          c == 'e' || c == 'E')) {
+      return false;
+    }
+  }
   char* end = nullptr;
   errno = 0;
   const double v = std::strtod(field.c_str(), &end);
-  if (end != field.c_str() + field.size() || errno == ERANGE) return false;
+  if (end != field.c_str() + field.size()) return false;
+  // Overflow gives +-inf, rejected here; underflow (ERANGE with a tiny or
+  // zero result) is a valid, if small, number.
   if (!std::isfinite(v)) return false;
   *value = v;
   return true;
 }
 
-LineReader::LineReader(const std::string& path) : path_(path), in_(path, std::ios::binary) {
-  if (!in_) status_ = Status::AtLine(path, 0, "cannot open the file");
+LineReader::LineReader(const std::string& path)
+    : path_(path), in_(path, std::ios::binary) {
+  struct stat st;
+  if (stat(path.c_str(), &st) == 0 && S_ISDIR(st.st_mode)) {
+    status_ = Status::AtLine(path, 0, "cannot read: it is a directory");
+  } else if (!in_) {
+    status_ = Status::AtLine(path, 0,
+                             std::string("cannot open the file: ") +
+                                 std::strerror(errno));
+  }
 }
 
 bool LineReader::Next(std::string* line) {
   if (!status_.ok()) return false;
-  while (std::getline(in_, *line)) {
+  constexpr size_t kMaxLine = 1 << 16;
+  std::streambuf* buffer = in_.rdbuf();
+  using Traits = std::streambuf::traits_type;
+  while (true) {
+    // Read one line by hand, so that a file without newlines (or
+    // /dev/zero) never makes it grow without bound.
+    if (Traits::eq_int_type(buffer->sgetc(), Traits::eof())) return false;
     ++line_number_;
-    if (line->find('\0') != std::string::npos) {
-      status_ = Error("not a text file (it contains NUL bytes)");
-      return false;
-    }
-    if (line->size() > (1 << 16)) {
-      status_ = Error("line is longer than 65536 characters");
-      return false;
+    line->clear();
+    for (Traits::int_type c = buffer->sbumpc();
+         !Traits::eq_int_type(c, Traits::eof()) && c != '\n';
+         c = buffer->sbumpc()) {
+      if (c == '\0') {
+        status_ = Error("not a text file (it contains NUL bytes)");
+        return false;
+      }
+      if (line->size() >= kMaxLine) {
+        status_ = Error("line is longer than 65536 characters");
+        return false;
+      }
+      line->push_back(Traits::to_char_type(c));
     }
     if (line_number_ == 1 && line->size() >= 3 &&
         line->compare(0, 3, "\xEF\xBB\xBF") == 0) {
@@ -68,8 +101,6 @@ bool LineReader::Next(std::string* line) {
     if (line->find_first_not_of(" \t\r") == std::string::npos) continue;
     return true;
   }
-  if (in_.bad()) status_ = Error("read error");
-  return false;
 }
 
 }  // namespace fgs

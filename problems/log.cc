@@ -6,6 +6,16 @@
 #include "problems/output_file.h"
 
 namespace fgs {
+namespace {
+
+// Times beyond this (3000 years) are a unit mistake (ms, ns), and their
+// differences would overflow the motion noise q dt^3.
+constexpr double kMaxAbsTime = 1e11;
+// Distinct row times closer than this are rounding noise, not two instants:
+// the motion noise over such an interval underflows.
+constexpr double kMinTimeStep = 1e-9;
+
+}  // namespace
 
 LogReader::LogReader(const std::string& path, const Setup& setup)
     : lines_(path), setup_(setup), status_(lines_.status()) {}
@@ -32,6 +42,11 @@ bool LogReader::Next(Measurement* m) {
     }
     if (!ParseFiniteDouble(f[0], &m->t)) {
       status_ = lines_.Error("time '" + f[0] + "' is not a finite number");
+      return false;
+    }
+    if (std::abs(m->t) > kMaxAbsTime) {
+      status_ = lines_.Error("time " + f[0] +
+                             " is beyond +-1e11 s (times are in seconds)");
       return false;
     }
     m->sensor = setup_.FindSensor(f[1]);
@@ -76,6 +91,18 @@ Status SortAndCheckRows(const std::string& path, const Setup& setup,
                             "time " + FormatDouble(m.t) +
                                 " is before the prior's time " +
                                 FormatDouble(setup.prior_t));
+    }
+    const double previous_t = i > 0 ? (*rows)[i - 1].t : setup.prior_t;
+    if (m.t > previous_t && m.t - previous_t < kMinTimeStep) {
+      return Status::AtLine(
+          path, m.line,
+          "time " + FormatDouble(m.t) + " is only " +
+              FormatDouble(m.t - previous_t) + " s after " +
+              (i > 0 ? "line " + std::to_string((*rows)[i - 1].line) + "'s"
+                     : std::string("the prior's")) +
+              " time " + FormatDouble(previous_t) +
+              " (distinct times must be at least 1e-9 s apart; give "
+              "simultaneous rows the same time)");
     }
     // Exact duplicates sit next to each other among rows at equal times.
     for (size_t j = i; j-- > 0 && (*rows)[j].t == m.t;) {

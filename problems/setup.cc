@@ -1,11 +1,19 @@
 #include "problems/setup.h"
 
+#include <sys/stat.h>
+
+#include <algorithm>
+#include <cctype>
 #include <cmath>
+#include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <set>
 #include <sstream>
 
 #include "factors/whitening.h"
+#include "problems/csv.h"
+#include "yaml-cpp/depthguard.h"
 #include "yaml-cpp/yaml.h"
 
 namespace fgs {
@@ -25,8 +33,12 @@ class Reader {
 
   Status KnownKeys(const YAML::Node& map, const std::string& what,
                    const std::set<std::string>& keys) const {
+    std::set<std::string> seen;
     for (const auto& kv : map) {
       const std::string key = kv.first.Scalar();
+      if (!seen.insert(key).second) {
+        return Error(kv.first, "key '" + key + "' appears twice in " + what);
+      }
       if (keys.count(key) == 0) {
         std::string list;
         for (const auto& k : keys) list += (list.empty() ? "" : ", ") + k;
@@ -46,23 +58,39 @@ class Reader {
                 double* value) const {
     if (!node.IsScalar()) return Error(node, what + " must be a number");
     const std::string& text = node.Scalar();
-    char* end = nullptr;
-    errno = 0;
-    const double v = std::strtod(text.c_str(), &end);
-    if (text.empty() || end != text.c_str() + text.size() || errno == ERANGE) {
-      return Error(node, what + ": '" + text + "' is not a number");
+    // Decimal numbers only (as in the CSV files); YAML's .inf and .nan and
+    // numbers that overflow are named as not finite.
+    if (ParseFiniteDouble(text, value)) return Status::Ok();
+    std::string word;
+    for (const char c : text) {
+      if (word.empty() && (c == '+' || c == '-')) continue;
+      word += static_cast<char>(std::tolower(static_cast<unsigned char>(c)));
     }
-    if (!std::isfinite(v)) {
+    char* end = nullptr;
+    const double v = std::strtod(text.c_str(), &end);
+    const bool overflow = !text.empty() &&
+                          end == text.c_str() + text.size() &&
+                          !std::isfinite(v) && word != "nan";
+    if (overflow || word == ".inf" || word == "inf" || word == "infinity" ||
+        word == ".nan" || word == "nan") {
       return Error(node, what + ": '" + text + "' is not finite");
     }
-    *value = v;
-    return Status::Ok();
+    return Error(node, what + ": '" + text + "' is not a number");
   }
+
+  // Noise magnitudes (variances, densities, loss scales, rates) must stay
+  // well inside the double range: their squares, inverses and products with
+  // time steps must neither overflow nor underflow.
+  static constexpr double kMinMagnitude = 1e-100;
+  static constexpr double kMaxMagnitude = 1e100;
 
   Status Positive(const YAML::Node& node, const std::string& what,
                   double* value) const {
     FGS_RETURN_IF_ERROR(Number(node, what, value));
     if (!(*value > 0.0)) return Error(node, what + " must be positive");
+    if (!(*value >= kMinMagnitude && *value <= kMaxMagnitude)) {
+      return Error(node, what + " must lie in [1e-100, 1e100]");
+    }
     return Status::Ok();
   }
 
@@ -108,8 +136,14 @@ class Reader {
 
   Status Spd(const YAML::Node& node, const std::string& what,
              const Eigen::MatrixXd& m) const {
-    if (!IsSymmetricPositiveDefinite(m)) {
+    Eigen::MatrixXd sqrt_info;
+    if (!IsSymmetricPositiveDefinite(m) || !SqrtInformation(m, &sqrt_info) ||
+        !sqrt_info.allFinite()) {
       return Error(node, what + " is not symmetric positive definite");
+    }
+    const Eigen::VectorXd d = m.diagonal();
+    if (!(d.minCoeff() >= kMinMagnitude && d.maxCoeff() <= kMaxMagnitude)) {
+      return Error(node, what + ": variances must lie in [1e-100, 1e100]");
     }
     return Status::Ok();
   }
@@ -139,8 +173,12 @@ class Reader {
         if (!(sd[i] > 0.0)) {
           return Error(s, what + " " + std_key + " must be positive");
         }
+        if (!(sd[i] >= 1e-50 && sd[i] <= 1e50)) {  // variances in kMin..kMax
+          return Error(s, what + " " + std_key + " must lie in [1e-50, 1e50]");
+        }
       }
       *cov = sd.cwiseAbs2().asDiagonal();
+      FGS_RETURN_IF_ERROR(Spd(s, what + " " + std_key, *cov));
       *found = true;
       if (from_cov != nullptr) *from_cov = false;
     }
@@ -199,6 +237,7 @@ Status ParseParameter(const Reader& rd, const YAML::Node& node,
       FGS_RETURN_IF_ERROR(rd.Vector(q, what + " q", dim, &d));
       if (!(d.minCoeff() > 0.0)) return rd.Error(q, what + " q must be positive");
       p->q = d.asDiagonal();
+      FGS_RETURN_IF_ERROR(rd.Spd(q, what + " q", p->q));
     }
   } else if (node["q"]) {
     return rd.Error(node["q"], what + ": q is only for random_walk");
@@ -328,6 +367,9 @@ Status ParseRoot(const Reader& rd, const YAML::Node& root, Setup* setup) {
   FGS_RETURN_IF_ERROR(rd.KnownKeys(prior, "prior", {"t", "mean", "cov", "std"}));
   setup->prior_t = 0.0;
   if (prior["t"]) FGS_RETURN_IF_ERROR(rd.Number(prior["t"], "prior t", &setup->prior_t));
+  if (std::abs(setup->prior_t) > 1e11) {  // as for log times (log.cc)
+    return rd.Error(prior["t"], "prior t is beyond +-1e11 s (times are in seconds)");
+  }
   if (!prior["mean"]) return rd.Error(prior, "prior: missing key 'mean'");
   FGS_RETURN_IF_ERROR(rd.Vector(prior["mean"], "prior mean", n, &setup->prior_mean));
   bool found = false;
@@ -342,10 +384,12 @@ Status ParseRoot(const Reader& rd, const YAML::Node& root, Setup* setup) {
   }
   for (const auto& kv : sensors) {
     const std::string name = kv.first.Scalar();
-    if (name.empty() || name.find_first_of(", \t\"") != std::string::npos) {
+    if (name.empty() || name.find_first_of(", \t\"") != std::string::npos ||
+        std::any_of(name.begin(), name.end(),
+                    [](char c) { return static_cast<unsigned char>(c) < 0x20; })) {
       return rd.Error(kv.first, "sensor name '" + name +
                                     "' must be non-empty, without commas, "
-                                    "quotes or spaces");
+                                    "quotes, spaces or control characters");
     }
     if (setup->FindSensor(name) >= 0) {
       return rd.Error(kv.first, "sensor '" + name + "' is defined twice");
@@ -415,6 +459,11 @@ Status ParseSetup(const std::string& yaml_text, const std::string& path,
   YAML::Node root;
   try {
     root = YAML::Load(yaml_text);
+  } catch (const YAML::DeepRecursion& e) {
+    // yaml-cpp says "bad file", at a mark past the nesting: say what it is.
+    return Status::AtLine(path, 0,
+                          "invalid YAML: nested more than " +
+                              std::to_string(e.depth() - 1) + " levels deep");
   } catch (const YAML::Exception& e) {
     return Status::AtLine(path, e.mark.line + 1, "invalid YAML: " + e.msg);
   }
@@ -427,11 +476,23 @@ Status ParseSetup(const std::string& yaml_text, const std::string& path,
 }
 
 Status LoadSetup(const std::string& path, Setup* setup) {
+  struct stat st;
+  if (stat(path.c_str(), &st) == 0 && S_ISDIR(st.st_mode)) {
+    return Status::AtLine(path, 0, "cannot read: it is a directory");
+  }
   std::ifstream in(path, std::ios::binary);
-  if (!in) return Status::AtLine(path, 0, "cannot open the setup file");
-  std::stringstream buffer;
-  buffer << in.rdbuf();
-  const std::string text = buffer.str();
+  if (!in) {
+    return Status::AtLine(path, 0, std::string("cannot open the setup file: ") +
+                                       std::strerror(errno));
+  }
+  // Read at most 16 MiB (a setup is a few kB; /dev/zero is not a setup).
+  constexpr size_t kMaxSize = 16 << 20;
+  std::string text(kMaxSize + 1, '\0');
+  in.read(text.data(), static_cast<std::streamsize>(text.size()));
+  text.resize(static_cast<size_t>(in.gcount()));
+  if (text.size() > kMaxSize) {
+    return Status::AtLine(path, 0, "the setup is larger than 16 MiB");
+  }
   if (text.find('\0') != std::string::npos) {
     return Status::AtLine(path, 0, "not a text file (it contains NUL bytes)");
   }

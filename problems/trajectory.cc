@@ -5,6 +5,7 @@
 #include <limits>
 #include <map>
 
+#include "Eigen/Cholesky"
 #include "problems/csv.h"
 #include "problems/output_file.h"
 
@@ -77,6 +78,15 @@ Status ReadStateTable(const std::string& path, int state_dim,
     int n = state_dim > 0 ? state_dim : max_x;
     const std::vector<std::string> expected = CovarianceColumnNames(n);
     const std::vector<std::string> got(header.begin() + i, header.end());
+    if (header[i].empty()) {
+      return lines.Error("column " + std::to_string(i + 1) +
+                         " has no name (a trailing comma?)");
+    }
+    if (header[i][0] != 'P') {
+      return lines.Error("unknown column '" + header[i] +
+                         "' (expected t, x1..xn, then optionally " +
+                         expected.front() + ".." + expected.back() + ")");
+    }
     if (got != expected) {
       return lines.Error("after the state columns expected the covariance "
                          "columns " + expected.front() + ".." + expected.back());
@@ -119,6 +129,9 @@ Status ReadStateTable(const std::string& path, int state_dim,
       for (int a = 0; a < n; ++a) {
         for (int b = a; b < n; ++b) P(a, b) = P(b, a) = v[c++];
       }
+      if (Eigen::LLT<Eigen::MatrixXd>(P).info() != Eigen::Success) {
+        return lines.Error("the covariance is not positive definite");
+      }
       table->P.push_back(P);
     }
   }
@@ -132,6 +145,13 @@ Status WriteEstimates(const std::string& path, const std::vector<double>& t,
                       const std::vector<Eigen::MatrixXd>& P) {
   if (t.empty()) return Status::AtLine(path, 0, "no estimates to write");
   const int n = static_cast<int>(x.front().size());
+  for (size_t k = 0; k < t.size(); ++k) {
+    if (!std::isfinite(t[k]) || !x[k].allFinite() || !P[k].allFinite()) {
+      return Status::AtLine(path, 0,
+                            "not written: the estimate at t=" +
+                                FormatDouble(t[k]) + " is not finite");
+    }
+  }
   std::string out = "t";
   for (int i = 1; i <= n; ++i) out += ",x" + std::to_string(i);
   for (const std::string& name : CovarianceColumnNames(n)) out += "," + name;
@@ -153,6 +173,12 @@ Status WriteParameterEstimates(const std::string& path,
   int m = 1;
   for (const ParameterEstimate& r : rows) {
     m = std::max(m, static_cast<int>(r.value.size()));
+    if (!std::isfinite(r.t) || !r.value.allFinite() || !r.cov.allFinite()) {
+      return Status::AtLine(path, 0,
+                            "not written: the estimate of " + r.sensor +
+                                " at t=" + FormatDouble(r.t) +
+                                " is not finite");
+    }
   }
   std::string out = "t,sensor";
   for (int i = 1; i <= m; ++i) out += ",s" + std::to_string(i);
