@@ -1,13 +1,104 @@
 #include "factors/ct_motion_factor.h"
 
+#include <algorithm>
+#include <cmath>
+#include <utility>
+#include <vector>
+
 #include "Eigen/Cholesky"
 #include "Eigen/LU"
 #include "glog/logging.h"
 
 namespace fgs {
+namespace {
+
+constexpr int kNodes = 5;
+using NodeMatrix = Eigen::Matrix<double, kNodes, kNodes>;
+
+// The bridges' covariance kernels on the unit interval (ct_motion_factor.h).
+double SpeedKernel(double s, double t) { return std::min(s, t) - s * t; }
+double HeadingKernel(double s, double t) {
+  if (s > t) std::swap(s, t);
+  return s * s * (1 - t) * (1 - t) * (3 * t - s - 2 * s * t) / 6.0;
+}
+
+// n-point Gauss-Legendre on [0, 1] (Newton on the Legendre polynomial).
+void GaussLegendre(int n, std::vector<double>* x, std::vector<double>* w) {
+  x->resize(n);
+  w->resize(n);
+  for (int i = 0; i < n; ++i) {
+    double z = std::cos(kPi * (i + 0.75) / (n + 0.5));
+    double dp = 0.0;
+    for (int iter = 0; iter < 100; ++iter) {
+      double p0 = 1.0, p1 = z;
+      for (int k = 2; k <= n; ++k) {
+        const double p2 = ((2 * k - 1) * z * p1 - (k - 1) * p0) / k;
+        p0 = p1;
+        p1 = p2;
+      }
+      dp = n * (z * p1 - p0) / (z * z - 1.0);
+      const double step = p1 / dp;
+      z -= step;
+      if (std::abs(step) < 1e-16) break;
+    }
+    (*x)[i] = 0.5 * (1.0 - z);
+    (*w)[i] = 1.0 / ((1.0 - z * z) * dp * dp);  // 2/((1-z^2)P'^2), halved
+  }
+}
+
+// W_kl = int_0^1 int_0^1 kernel(s, t) l_k(s) l_l(t) ds dt, with l_k the
+// Lagrange basis of the nodes. The kernels are polynomials on each side of
+// s = t, so mapping the triangle s < t to the square (s = t xi) and using
+// 12-point Gauss-Legendre (exact to degree 23) makes this exact.
+NodeMatrix KernelWeights(const double* nodes,
+                         double (*kernel)(double, double)) {
+  std::vector<double> gx, gw;
+  GaussLegendre(12, &gx, &gw);
+  auto basis = [&](int k, double s) {
+    double b = 1.0;
+    for (int m = 0; m < kNodes; ++m) {
+      if (m != k) b *= (s - nodes[m]) / (nodes[k] - nodes[m]);
+    }
+    return b;
+  };
+  NodeMatrix w = NodeMatrix::Zero();
+  for (size_t a = 0; a < gx.size(); ++a) {
+    for (size_t b = 0; b < gx.size(); ++b) {
+      const double t = gx[a], s = t * gx[b];
+      const double weight = gw[a] * gw[b] * t * kernel(s, t);
+      for (int k = 0; k < kNodes; ++k) {
+        for (int l = 0; l < kNodes; ++l) {
+          // Both triangles: the kernel is symmetric.
+          w(k, l) +=
+              weight * (basis(k, s) * basis(l, t) + basis(l, s) * basis(k, t));
+        }
+      }
+    }
+  }
+  return w;
+}
+
+struct UnitWeights {
+  NodeMatrix speed, heading, product;
+};
+
+const UnitWeights& Weights(const double* nodes) {
+  static const UnitWeights weights = [nodes] {
+    UnitWeights u;
+    u.speed = KernelWeights(nodes, &SpeedKernel);
+    u.heading = KernelWeights(nodes, &HeadingKernel);
+    u.product = KernelWeights(nodes, [](double s, double t) {
+      return SpeedKernel(s, t) * HeadingKernel(s, t);
+    });
+    return u;
+  }();
+  return weights;
+}
+
+}  // namespace
 
 CtMotionFactor::CtMotionFactor(double dt, double q_speed, double q_turn_rate)
-    : dt_(dt), q_turn_rate_(q_turn_rate) {
+    : dt_(dt) {
   CHECK_GT(dt, 0.0);
   CHECK_GT(q_speed, 0.0);
   CHECK_GT(q_turn_rate, 0.0);
@@ -21,9 +112,11 @@ CtMotionFactor::CtMotionFactor(double dt, double q_speed, double q_turn_rate)
     node_[k] = 0.5 * (x[k] + 1.0);
     weight_[k] = 0.5 * w[k];
   }
-  dt5_ = dt * dt * dt * dt * dt;
-  product_term_ = 31.0 * q_speed * dt / 151200.0;
-  along_std_ = std::sqrt(q_speed * dt * dt * dt / 12.0);
+  const UnitWeights& unit = Weights(node_);
+  const double dt3 = dt * dt * dt;
+  speed_weight_ = q_speed * dt3 * unit.speed;
+  heading_weight_ = q_turn_rate * dt3 * dt * dt * unit.heading;
+  product_weight_ = q_speed * q_turn_rate * dt3 * dt3 * unit.product;
   speed_std_ = std::sqrt(q_speed * dt);
   Eigen::Matrix2d cov;
   cov << dt * dt * dt / 3.0, dt * dt / 2.0, dt * dt / 2.0, dt;

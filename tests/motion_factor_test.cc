@@ -1,0 +1,385 @@
+// The motion factors: cv (exact discrete white-noise acceleration) and ct
+// (coordinated turn, whitened as a product of conditionals, see
+// factors/ct_motion_factor.h).
+//
+// Every Jacobian is checked against central differences, and the whitening
+// against the process itself: for cv, |r|^2 = (x_b - F x_a)^T Q^-1 (x_b - F
+// x_a); for ct, x_b is drawn by a fine Euler-Maruyama simulation of the
+// continuous process and the whitened residual must have mean 0 and
+// covariance I.
+
+#include <cmath>
+#include <cstdint>
+#include <memory>
+#include <ostream>
+#include <random>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "Eigen/Cholesky"
+#include "Eigen/Core"
+#include "Eigen/LU"
+#include "ceres/cost_function.h"
+#include "factors/angles.h"
+#include "factors/ct_motion_factor.h"
+#include "factors/cv_motion_factor.h"
+#include "gtest/gtest.h"
+
+namespace fgs {
+namespace {
+
+// Evaluates a cost function; jacobians row-major, one per block.
+bool Evaluate(const ceres::CostFunction& cost,
+              const std::vector<std::vector<double>>& x, Eigen::VectorXd* r,
+              std::vector<Eigen::MatrixXd>* jacobians) {
+  const int m = cost.num_residuals();
+  std::vector<const double*> params;
+  for (const auto& b : x) params.push_back(b.data());
+  r->resize(m);
+  std::vector<std::vector<double>> storage;
+  std::vector<double*> jac;
+  if (jacobians != nullptr) {
+    for (size_t i = 0; i < x.size(); ++i) {
+      storage.emplace_back(m * x[i].size());
+    }
+    for (auto& s : storage) jac.push_back(s.data());
+  }
+  const bool ok = cost.Evaluate(params.data(), r->data(),
+                                jacobians != nullptr ? jac.data() : nullptr);
+  if (jacobians != nullptr) {
+    jacobians->clear();
+    for (size_t i = 0; i < x.size(); ++i) {
+      const int n = static_cast<int>(x[i].size());
+      jacobians->push_back(
+          Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic,
+                                         Eigen::RowMajor>>(storage[i].data(), m,
+                                                           n));
+    }
+  }
+  return ok;
+}
+
+// The autodiff Jacobian against central differences, entry by entry, to
+// tol relative to the largest entry of its row (and at least tol absolute).
+void ExpectJacobiansMatchNumeric(const ceres::CostFunction& cost,
+                                 const std::vector<std::vector<double>>& x,
+                                 double tol, const std::string& where) {
+  SCOPED_TRACE(where);
+  Eigen::VectorXd r;
+  std::vector<Eigen::MatrixXd> jac;
+  ASSERT_TRUE(Evaluate(cost, x, &r, &jac));
+  ASSERT_TRUE(r.allFinite()) << r.transpose();
+  for (size_t b = 0; b < x.size(); ++b) {
+    ASSERT_TRUE(jac[b].allFinite()) << "block " << b << "\n" << jac[b];
+    for (size_t c = 0; c < x[b].size(); ++c) {
+      const double h = 1e-6 * std::max(1.0, std::abs(x[b][c]));
+      std::vector<std::vector<double>> plus = x, minus = x;
+      plus[b][c] += h;
+      minus[b][c] -= h;
+      Eigen::VectorXd rp, rm;
+      ASSERT_TRUE(Evaluate(cost, plus, &rp, nullptr));
+      ASSERT_TRUE(Evaluate(cost, minus, &rm, nullptr));
+      const Eigen::VectorXd numeric = (rp - rm) / (2.0 * h);
+      for (int i = 0; i < r.size(); ++i) {
+        const double scale = std::max(1.0, jac[b].row(i).cwiseAbs().maxCoeff());
+        EXPECT_NEAR(jac[b](i, c), numeric[i], tol * scale)
+            << "d r" << i << " / d x" << b << "[" << c << "]";
+      }
+    }
+  }
+}
+
+// ---------------------------------------------------------------- cv
+
+TEST(CvMotionFactor, TransitionAndNoiseAreTheDesignFormulas) {
+  const double dt = 0.7, q = 2.5;
+  const Eigen::Matrix4d f = CvMotionFactor::Transition(dt);
+  const Eigen::Matrix4d qm = CvMotionFactor::ProcessNoise(dt, q);
+  Eigen::Matrix4d f_expected;
+  f_expected << 1, 0, dt, 0, 0, 1, 0, dt, 0, 0, 1, 0, 0, 0, 0, 1;
+  const double a = q * dt * dt * dt / 3, b = q * dt * dt / 2, c = q * dt;
+  Eigen::Matrix4d q_expected;
+  q_expected << a, 0, b, 0, 0, a, 0, b, b, 0, c, 0, 0, b, 0, c;
+  EXPECT_EQ(f, f_expected);
+  EXPECT_LT((qm - q_expected).cwiseAbs().maxCoeff(), 1e-15);
+}
+
+TEST(CvMotionFactor, JacobianMatchesNumeric) {
+  std::mt19937 rng(3);
+  std::uniform_real_distribution<double> u(-10.0, 10.0);
+  for (double dt : {1e-3, 0.1, 1.0, 7.5}) {
+    std::unique_ptr<ceres::CostFunction> cost(CvMotionFactor::Create(dt, 0.8));
+    for (int trial = 0; trial < 3; ++trial) {
+      std::vector<std::vector<double>> x(2, std::vector<double>(4));
+      for (auto& b : x) {
+        for (double& v : b) v = u(rng);
+      }
+      ExpectJacobiansMatchNumeric(*cost, x, 1e-6, "dt=" + std::to_string(dt));
+    }
+  }
+}
+
+TEST(CvMotionFactor, ResidualIsWhitenedByProcessNoise) {
+  std::mt19937 rng(4);
+  std::uniform_real_distribution<double> u(-5.0, 5.0);
+  for (double dt : {1e-3, 0.05, 0.5, 3.0}) {
+    for (double q : {0.01, 1.0, 40.0}) {
+      std::unique_ptr<ceres::CostFunction> cost(CvMotionFactor::Create(dt, q));
+      const Eigen::Matrix4d f = CvMotionFactor::Transition(dt);
+      const Eigen::Matrix4d qm = CvMotionFactor::ProcessNoise(dt, q);
+      for (int trial = 0; trial < 5; ++trial) {
+        Eigen::Vector4d xa, xb;
+        for (int i = 0; i < 4; ++i) {
+          xa[i] = u(rng);
+          xb[i] = u(rng);
+        }
+        const Eigen::Vector4d e = xb - f * xa;
+        const double expected = e.dot(qm.llt().solve(e));
+        Eigen::VectorXd r;
+        ASSERT_TRUE(Evaluate(
+            *cost, {{xa[0], xa[1], xa[2], xa[3]}, {xb[0], xb[1], xb[2], xb[3]}},
+            &r, nullptr));
+        EXPECT_NEAR(r.squaredNorm(), expected, 1e-9 * expected)
+            << "dt=" << dt << " q=" << q;
+      }
+      // And the residual is linear: zero at x_b = F x_a.
+      Eigen::Vector4d xa(1, -2, 3, 0.5);
+      const Eigen::Vector4d xb = f * xa;
+      Eigen::VectorXd r;
+      ASSERT_TRUE(Evaluate(
+          *cost, {{xa[0], xa[1], xa[2], xa[3]}, {xb[0], xb[1], xb[2], xb[3]}},
+          &r, nullptr));
+      EXPECT_LT(r.cwiseAbs().maxCoeff(), 1e-6);
+    }
+  }
+}
+
+// ---------------------------------------------------------------- ct
+
+// The noise-free coordinated turn from x_a over dt (constant v and omega).
+std::vector<double> CtPropagate(const std::vector<double>& xa, double dt) {
+  const double v = xa[2], phi = xa[3], w = xa[4];
+  std::vector<double> xb = xa;
+  xb[3] = WrapAngle(phi + w * dt);
+  if (std::abs(w) < 1e-12) {
+    xb[0] += v * dt * std::cos(phi);
+    xb[1] += v * dt * std::sin(phi);
+  } else {
+    xb[0] += v / w * (std::sin(phi + w * dt) - std::sin(phi));
+    xb[1] += v / w * (std::cos(phi) - std::cos(phi + w * dt));
+  }
+  return xb;
+}
+
+std::vector<double> Perturb(std::vector<double> x, std::mt19937& rng,
+                            double scale) {
+  std::normal_distribution<double> n(0.0, scale);
+  for (double& v : x) v += n(rng);
+  x[3] = WrapAngle(x[3]);
+  return x;
+}
+
+struct CtCase {
+  std::string name;
+  std::vector<double> xa;
+  double dt;
+};
+
+TEST(CtMotionFactor, JacobianMatchesNumeric) {
+  const std::vector<CtCase> cases = {
+      {"moving", {1.0, 2.0, 5.0, 0.3, 0.2}, 0.5},
+      {"heading near +pi", {-3.0, 4.0, 4.0, kPi - 0.01, 0.1}, 0.5},
+      {"heading near -pi", {-3.0, 4.0, 4.0, -kPi + 0.01, -0.1}, 0.5},
+      {"omega zero", {0.0, 0.0, 3.0, 1.0, 0.0}, 1.0},
+      {"at rest", {5.0, 5.0, 0.0, -2.0, 0.0}, 0.2},
+      {"reversing", {0.0, 1.0, -1.5, 0.5, 0.3}, 0.4},
+      {"large turn rate", {2.0, -1.0, 10.0, 2.5, 3.0}, 0.5},
+      {"short interval", {2.0, -1.0, 10.0, 2.5, 0.4}, 1e-3},
+      {"long interval", {2.0, -1.0, 10.0, 2.5, 0.4}, 5.0},
+  };
+  std::mt19937 rng(5);
+  for (const CtCase& c : cases) {
+    std::unique_ptr<ceres::CostFunction> cost(
+        CtMotionFactor::Create(c.dt, 0.3, 0.02));
+    const std::vector<double> xb = CtPropagate(c.xa, c.dt);
+    // At the noise-free end point, and at perturbed ones.
+    ExpectJacobiansMatchNumeric(*cost, {c.xa, xb}, 2e-6, c.name + " exact");
+    for (int trial = 0; trial < 3; ++trial) {
+      ExpectJacobiansMatchNumeric(
+          *cost, {Perturb(c.xa, rng, 0.05), Perturb(xb, rng, 0.05)}, 2e-6,
+          c.name + " perturbed");
+    }
+  }
+}
+
+// Both speeds exactly zero, and the end state equal to the start: the
+// lateral variance is then the product term alone. Finite residual and
+// Jacobian, no NaN.
+TEST(CtMotionFactor, AtRestIsFiniteAndWellPosed) {
+  std::unique_ptr<ceres::CostFunction> cost(
+      CtMotionFactor::Create(0.1, 0.3, 0.02));
+  const std::vector<double> x = {1.0, 2.0, 0.0, 0.7, 0.0};
+  Eigen::VectorXd r;
+  std::vector<Eigen::MatrixXd> jac;
+  ASSERT_TRUE(Evaluate(*cost, {x, x}, &r, &jac));
+  EXPECT_TRUE(r.allFinite());
+  EXPECT_LT(r.cwiseAbs().maxCoeff(), 1e-12);
+  EXPECT_TRUE(jac[0].allFinite());
+  EXPECT_TRUE(jac[1].allFinite());
+  // Well posed: the Jacobian with respect to x_b has full rank 5 (every
+  // component of x_b is pinned given x_a).
+  Eigen::FullPivLU<Eigen::MatrixXd> lu(jac[1]);
+  EXPECT_EQ(lu.rank(), 5);
+  // A sideways step at rest costs a finite, positive amount.
+  const std::vector<double> side = {1.0 - std::sin(0.7) * 1e-4,
+                                    2.0 + std::cos(0.7) * 1e-4, 0.0, 0.7, 0.0};
+  ASSERT_TRUE(Evaluate(*cost, {x, side}, &r, nullptr));
+  EXPECT_TRUE(std::isfinite(r.squaredNorm()));
+  EXPECT_GT(std::abs(r[1]), 0.0);
+}
+
+// With no noise (constant v and omega) the mean path is the true path: the
+// residual vanishes, including across the heading wrap.
+TEST(CtMotionFactor, NoiseFreeTurnHasZeroResidual) {
+  const std::vector<CtCase> cases = {
+      {"straight", {0.0, 0.0, 5.0, 0.3, 0.0}, 0.5},
+      {"turn", {0.0, 0.0, 5.0, 0.3, 0.2}, 0.5},
+      {"across the wrap", {0.0, 0.0, 5.0, kPi - 0.05, 0.4}, 0.5},
+      {"backwards across the wrap", {0.0, 0.0, 5.0, -kPi + 0.05, -0.4}, 0.5},
+      {"fast turn", {0.0, 0.0, 8.0, 1.0, 2.0}, 0.5},
+  };
+  for (const CtCase& c : cases) {
+    std::unique_ptr<ceres::CostFunction> cost(
+        CtMotionFactor::Create(c.dt, 0.3, 0.02));
+    Eigen::VectorXd r;
+    ASSERT_TRUE(Evaluate(*cost, {c.xa, CtPropagate(c.xa, c.dt)}, &r, nullptr));
+    EXPECT_LT(r.cwiseAbs().maxCoeff(), 1e-6) << c.name << ": " << r.transpose();
+  }
+}
+
+// A full turn of heading between the states is the same heading: the
+// factor wraps phi_b - phi_a - omega_a dt.
+TEST(CtMotionFactor, HeadingResidualIsWrapped) {
+  std::unique_ptr<ceres::CostFunction> cost(
+      CtMotionFactor::Create(0.5, 0.3, 0.02));
+  const std::vector<double> xa = {0.0, 0.0, 5.0, kPi - 0.01, 0.0};
+  std::vector<double> xb = CtPropagate(xa, 0.5);
+  Eigen::VectorXd r1, r2;
+  ASSERT_TRUE(Evaluate(*cost, {xa, xb}, &r1, nullptr));
+  xb[3] += kTwoPi;
+  ASSERT_TRUE(Evaluate(*cost, {xa, xb}, &r2, nullptr));
+  EXPECT_LT((r1 - r2).cwiseAbs().maxCoeff(), 1e-9);
+  EXPECT_LT(r1.cwiseAbs().maxCoeff(), 1e-6);
+}
+
+// Draws x_b from x_a by simulating the continuous process
+//   dv = w_v, domega = w_omega, dphi = omega, dp = v [cos phi, sin phi]
+// with steps of h: the simplified weak Euler scheme (Kloeden & Platen 14.1),
+// whose Wiener increments are two-point, +-sqrt(q h) with probability 1/2
+// each: the same first and second moments as Gaussian increments, so the
+// same weak (distributional) limit, at a fraction of the cost. phi and p are
+// integrated by the trapezoidal rule; cos and sin of phi are advanced by the
+// rotation through the step's heading change.
+std::vector<double> SimulateCt(const std::vector<double>& xa, double dt,
+                               double q_speed, double q_turn_rate, double h,
+                               std::mt19937_64& rng) {
+  const int steps = static_cast<int>(std::lround(dt / h));
+  h = dt / steps;
+  const double sv = std::sqrt(q_speed * h), sw = std::sqrt(q_turn_rate * h);
+  double p1 = xa[0], p2 = xa[1], v = xa[2], phi = xa[3], w = xa[4];
+  double c = std::cos(phi), s = std::sin(phi);
+  uint64_t bits = 0;
+  int left = 0;
+  for (int k = 0; k < steps; ++k) {
+    if (left == 0) {
+      bits = rng();
+      left = 32;
+    }
+    const double v_next = v + ((bits & 1) ? sv : -sv);
+    const double w_next = w + ((bits & 2) ? sw : -sw);
+    bits >>= 2;
+    --left;
+    const double dphi = 0.5 * h * (w + w_next);
+    const double cd = 1.0 - 0.5 * dphi * dphi * (1.0 - dphi * dphi / 12.0);
+    const double sd = dphi * (1.0 - dphi * dphi / 6.0);
+    const double c_next = c * cd - s * sd, s_next = s * cd + c * sd;
+    p1 += 0.5 * h * (v * c + v_next * c_next);
+    p2 += 0.5 * h * (v * s + v_next * s_next);
+    v = v_next;
+    w = w_next;
+    phi += dphi;
+    c = c_next;
+    s = s_next;
+  }
+  return {p1, p2, v, WrapAngle(phi), w};
+}
+
+struct StatCase {
+  std::string name;
+  std::vector<double> xa;
+  double q_speed;
+  double q_turn_rate;
+};
+
+void PrintTo(const StatCase& c, std::ostream* os) { *os << c.name; }
+
+class CtMotionStatistics : public ::testing::TestWithParam<StatCase> {};
+
+// The whitened residual of draws from the true process has mean 0 and
+// covariance I. With N samples a mean has standard error 1/sqrt(N), a
+// variance sqrt(2/N) and a correlation 1/sqrt(N); each entry must lie within
+// 5 standard errors.
+TEST_P(CtMotionStatistics, WhitenedResidualIsStandardNormal) {
+  const StatCase& c = GetParam();
+  const double dt = 0.5;
+  const int kSamples = 6000;
+  std::unique_ptr<ceres::CostFunction> cost(
+      CtMotionFactor::Create(dt, c.q_speed, c.q_turn_rate));
+  std::mt19937_64 rng(20240);
+  Eigen::VectorXd mean = Eigen::VectorXd::Zero(5);
+  Eigen::MatrixXd second = Eigen::MatrixXd::Zero(5, 5);
+  for (int k = 0; k < kSamples; ++k) {
+    const std::vector<double> xb =
+        SimulateCt(c.xa, dt, c.q_speed, c.q_turn_rate, 1e-4, rng);
+    Eigen::VectorXd r;
+    ASSERT_TRUE(Evaluate(*cost, {c.xa, xb}, &r, nullptr));
+    ASSERT_TRUE(r.allFinite());
+    mean += r;
+    second += r * r.transpose();
+  }
+  mean /= kSamples;
+  second /= kSamples;
+  const Eigen::MatrixXd cov = second - mean * mean.transpose();
+  const double se_mean = 1.0 / std::sqrt(kSamples);
+  const double se_var = std::sqrt(2.0 / kSamples);
+  const double se_cov = 1.0 / std::sqrt(kSamples);
+  const char* names[5] = {"along", "lateral", "speed", "heading", "turn rate"};
+  std::ostringstream summary;
+  summary << c.name << ": mean " << mean.transpose() << "\ncovariance\n" << cov;
+  SCOPED_TRACE(summary.str());
+  for (int i = 0; i < 5; ++i) {
+    EXPECT_NEAR(mean[i], 0.0, 5 * se_mean) << "mean of " << names[i];
+    EXPECT_NEAR(cov(i, i), 1.0, 5 * se_var) << "variance of " << names[i];
+    for (int j = 0; j < i; ++j) {
+      EXPECT_NEAR(cov(i, j), 0.0, 5 * se_cov)
+          << "covariance of " << names[i] << " and " << names[j];
+    }
+  }
+}
+
+INSTANTIATE_TEST_SUITE_P(
+    Cases, CtMotionStatistics,
+    ::testing::Values(
+        StatCase{"Moving", {0.0, 0.0, 5.0, 0.4, 0.1}, 0.5, 0.05},
+        StatCase{"MovingNearWrap", {0.0, 0.0, 5.0, kPi - 0.05, 0.2}, 0.5, 0.05},
+        StatCase{"AtRest", {0.0, 0.0, 0.0, 0.4, 0.0}, 0.5, 0.05},
+        StatCase{"SpinningAtRest", {0.0, 0.0, 0.0, 0.4, 0.5}, 0.5, 0.05},
+        StatCase{"FastTurn", {0.0, 0.0, 5.0, 0.4, 2.0}, 0.5, 0.05},
+        StatCase{"TurnScenario", {0.0, 0.0, 8.0, 0.5, 0.05}, 0.05, 0.002}),
+    [](const ::testing::TestParamInfo<StatCase>& info) {
+      return info.param.name;
+    });
+
+}  // namespace
+}  // namespace fgs
