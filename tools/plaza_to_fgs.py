@@ -70,10 +70,10 @@ MIN_BLOCK_PAIRS = 10
 # should be loose even when the fitted value is near zero.
 MIN_SCALE_PRIOR_STD = 0.01
 # Block time scales of the study: the shortest is this many median truth
-# steps (shorter blocks are dominated by the truth's own jitter), then
-# doubling, while at least SCALE_MIN_BLOCKS blocks fit in the log.
-SCALE_FIRST_STEPS = 3
-SCALE_COUNT = 5
+# steps, then doubling, SCALE_COUNT of them while at least SCALE_MIN_BLOCKS
+# blocks fit in the log (plaza2: 0.1 to 6.4 s).
+SCALE_FIRST_STEPS = 1
+SCALE_COUNT = 7
 SCALE_MIN_BLOCKS = 20
 # A truth step counts as moving (for the heading-versus-course check) above
 # this fraction of the largest speed.
@@ -523,18 +523,11 @@ def study_heading(data, truth, odometry, scales, heading_scale):
         grid = grid[(grid >= knots[0]) & (grid <= knots[-1])]
         if len(grid) < 3:
             continue
-        px, py = truth.position(grid)
-        course = np.arctan2(np.diff(py), np.diff(px))
-        speed = np.hypot(np.diff(px), np.diff(py)) / T
+        course, usable = block_courses(truth, grid)
         # Block means of the corrected heading, from a fine sub-grid.
         m = max(5, int(round(T / odometry.median_dt)))
         sub = grid[:-1, None] + (np.arange(m) + 0.5)[None, :] * (T / m)
         mean_heading = np.interp(sub, knots, corrected).mean(axis=1)
-        # Moving blocks that turn little: the chord's direction is then the
-        # block's mean course.
-        turned = np.abs(np.diff(truth.heading_turned(grid)))
-        usable = ((speed > MOVING_FRACTION * np.max(speed))
-                  & (turned < MAX_BLOCK_TURN))
         pair = usable[1:] & usable[:-1]
         if np.sum(pair) < MIN_BLOCK_PAIRS:
             continue
@@ -545,31 +538,65 @@ def study_heading(data, truth, odometry, scales, heading_scale):
     return result
 
 
+def block_courses(truth, grid):
+    """Course of each block (direction of the truth's displacement over it)
+    and which blocks are fit to use it: moving (above MOVING_FRACTION of
+    the largest block speed) and turning less than MAX_BLOCK_TURN, so that
+    the chord's direction is the block's mean course."""
+    T = grid[1] - grid[0]
+    px, py = truth.position(grid)
+    course = np.arctan2(np.diff(py), np.diff(px))
+    speed = np.hypot(np.diff(px), np.diff(py)) / T
+    turned = np.abs(np.diff(truth.heading_turned(grid)))
+    usable = ((speed > MOVING_FRACTION * np.max(speed))
+              & (turned < MAX_BLOCK_TURN))
+    return course, usable
+
+
 def study_motion(truth, scales):
     """Process noise of the ct model from the truth's speed and turn rate.
 
-    The ct model drives speed and turn rate with white noise of intensity q.
-    Averaged over blocks of length T, a Wiener process with intensity q has
-    consecutive block differences of variance (2/3) q T, so each time scale
-    gives q = 1.5 * mean(diff^2) / T. Short blocks over-estimate q (the
-    truth's own jitter), long ones see whole manoeuvres; we take the largest
-    value over the scales, the conservative end.
+    The ct model drives speed and turn rate with white noise of intensity
+    q, and its heading is the direction of travel. Over blocks of length T:
+
+    - speed, the truth's path length over a block / T, a Wiener process:
+      consecutive block means differ with variance (2/3) q T, so
+      q_speed = 1.5 * mean(diff^2) / T;
+    - heading, the block's course: the integral of the turn rate, so an
+      integrated Wiener process, whose block means have second differences
+      of variance (11/20) q T^3, so q_turn_rate = mean(diff2^2) / (0.55 T^3).
+      The same from the truth's heading column (turn rate = heading turned
+      / T, first differences as for the speed) is reported too.
+
+    Short blocks see the truth's own jitter, long ones whole manoeuvres;
+    the setup takes the largest value over all scales (and, for the turn
+    rate, over course and heading), the conservative end.
     """
     per_scale = []
     for T in scales:
         grid = block_grid(truth, T)
         speed = np.diff(truth.path_length(grid)) / T
         turn_rate = np.diff(truth.heading_turned(grid)) / T
+        course, usable = block_courses(truth, grid)
+        diff2 = wrap(np.diff(wrap(np.diff(course))))
+        triple = usable[2:] & usable[1:-1] & usable[:-2]
+        q_course = (float(np.mean(diff2[triple] ** 2)) / (0.55 * T ** 3)
+                    if np.sum(triple) >= MIN_BLOCK_PAIRS else None)
         per_scale.append({
             "T": T,
             "q_speed": 1.5 * float(np.mean(np.diff(speed) ** 2)) / T,
-            "q_turn_rate": 1.5 * float(np.mean(np.diff(turn_rate) ** 2)) / T,
+            "q_turn_heading": 1.5 * float(np.mean(np.diff(turn_rate) ** 2))
+            / T,
+            "q_turn_course": q_course,
             "max_speed": float(np.max(np.abs(speed))),
             "max_turn_rate": float(np.max(np.abs(turn_rate)))})
     return {"per_scale": per_scale,
             "q_speed": max(s["q_speed"] for s in per_scale),
-            "q_turn_rate": max(s["q_turn_rate"] for s in per_scale),
-            # Speed and turn rate at the finest scale, for their prior.
+            "q_turn_rate": max(max(s["q_turn_heading"],
+                                   s["q_turn_course"] or 0.0)
+                               for s in per_scale),
+            # Speed and turn rate (from the heading) at the finest scale,
+            # for their prior.
             "max_speed": per_scale[0]["max_speed"],
             "max_turn_rate": per_scale[0]["max_turn_rate"]}
 
@@ -727,8 +754,8 @@ def render_truth(data):
 
 
 def scale_list(per_scale):
-    """'T1 s: v1, T2 s: v2' for comments and the report."""
-    return ", ".join(f"{T:.2g} s: {v:.3g}" for T, v in per_scale)
+    """'T1s: v1, T2s: v2' for comments and the report."""
+    return ", ".join(f"{T:.2g}s: {v:.3g}" for T, v in per_scale)
 
 
 def render_setup(data, stats, c, calibrated, heading_scale):
@@ -768,8 +795,11 @@ def render_setup(data, stats, c, calibrated, heading_scale):
         "needs to explain the corrected odometry heading against the "
         "truth's course (the ct heading) over blocks of T "
         f"({scale_list(heading['per_scale'])}).",
-        "- motion: q = 1.5 mean(diff^2) / T of the truth's speed and turn "
-        f"rate averaged over blocks of T = {scales} s; the largest over T.",
+        "- motion: q_speed = 1.5 mean(diff^2) / T of the truth's speed "
+        "averaged over blocks of T, q_turn_rate = mean(diff2^2) / (0.55 "
+        "T^3) of the truth's block course (the ct heading; also 1.5 "
+        "mean(diff^2) / T of its heading's turn rate), for T = "
+        f"{scales} s; the largest over T.",
         "- prior: the truth's first pose; position std = range std, heading "
         "std = rms of truth course - heading; speed and turn rate have "
         "mean 0 and std = the largest |speed| and |turn rate| in the truth.",
@@ -881,11 +911,14 @@ def report(stats, c, dropped, heading_scale):
           f"{heading['bias_only_robust_std']:.4g} rad; per-row std vs course"
           f" over blocks {scale_list(heading['per_scale'])}; chosen std "
           f"{c['heading_std']:.4g} rad")
-    per_scale = ", ".join(f"{s['T']:.2g} s: {s['q_speed']:.3g}/"
-                          f"{s['q_turn_rate']:.3g}"
-                          for s in motion["per_scale"])
+    per_scale = ", ".join(
+        f"{s['T']:.2g} s: {s['q_speed']:.3g}/"
+        + (f"{s['q_turn_course']:.3g}" if s["q_turn_course"] is not None
+           else "n/a")
+        + f"/{s['q_turn_heading']:.3g}" for s in motion["per_scale"])
     print(f"motion: q_speed={c['q_speed']:.4g} m^2/s^3 q_turn_rate="
-          f"{c['q_turn_rate']:.4g} rad^2/s^3 (largest of {per_scale})")
+          f"{c['q_turn_rate']:.4g} rad^2/s^3 (largest of q_speed/q_turn "
+          f"from course/from heading at {per_scale})")
     th = stats["truth_heading"]
     print(f"prior: std position={c['prior_position_std']:.4g} m speed="
           f"{c['prior_speed_std']:.4g} m/s heading="
