@@ -19,7 +19,9 @@ std::vector<bool> StateAngleMask(StateType type) {
   return mask;
 }
 
-ceres::Problem::Options ProblemOptions() {
+}  // namespace
+
+ceres::Problem::Options FactorGraphProblemOptions() {
   ceres::Problem::Options options;
   options.cost_function_ownership = ceres::TAKE_OWNERSHIP;
   options.loss_function_ownership = ceres::TAKE_OWNERSHIP;
@@ -29,12 +31,26 @@ ceres::Problem::Options ProblemOptions() {
   return options;
 }
 
-}  // namespace
-
 FactorGraph::FactorGraph()
-    : problem(std::make_unique<ceres::Problem>(ProblemOptions())) {}
+    : problem(std::make_unique<ceres::Problem>(FactorGraphProblemOptions())) {}
 
-std::vector<FactorGraph::Block> FactorGraph::OrderedBlocks() const {
+SharedParameters::SharedParameters(const Setup& setup)
+    : bias(setup.sensors.size()),
+      scale(setup.sensors.size(), 0.0),
+      bias_added(setup.sensors.size(), false),
+      scale_added(setup.sensors.size(), false) {
+  for (size_t s = 0; s < setup.sensors.size(); ++s) {
+    const SensorSpec& spec = setup.sensors[s];
+    if (spec.bias.model == ParameterModel::kConstant) {
+      bias[s].assign(spec.bias.value.data(),
+                     spec.bias.value.data() + spec.bias.value.size());
+    }
+    if (spec.scale.enabled()) scale[s] = spec.scale.value[0];
+  }
+}
+
+std::vector<FactorGraph::Block> FactorGraph::OrderedBlocks(
+    bool include_constants) const {
   std::vector<Block> blocks;
   blocks.reserve(times.size() + 4);
   // Random-walk bias blocks, bucketed by the state they sit at.
@@ -49,12 +65,14 @@ std::vector<FactorGraph::Block> FactorGraph::OrderedBlocks() const {
             {self->sensors[s].bias(j), b.bias_dim,
              "bias " + b.name + " at t=" + FormatDouble(b.bias_times[j])});
       }
-    } else if (b.bias_model == ParameterModel::kConstant && b.bias_estimated) {
+    } else if (b.bias_model == ParameterModel::kConstant && b.bias_estimated &&
+               include_constants) {
       constants.push_back(
           {self->sensors[s].bias(0), b.bias_dim, "bias " + b.name});
     }
-    if (b.has_scale && b.scale_estimated) {
-      constants.push_back({&self->sensors[s].scale, 1, "scale " + b.name});
+    if (b.has_scale && b.scale_estimated && include_constants) {
+      constants.push_back(
+          {self->sensors[s].scale_block(), 1, "scale " + b.name});
     }
   }
   for (size_t k = 0; k < times.size(); ++k) {
@@ -106,17 +124,48 @@ ceres::LossFunction* MakeLoss(const LossSpec& loss) {
 Status BuildFactorGraph(const Setup& setup,
                         const std::vector<Measurement>& rows,
                         const std::string& log_path, FactorGraph* graph) {
+  return BuildFactorGraph(setup, rows, log_path, FactorGraphOptions(), graph);
+}
+
+Status BuildFactorGraph(const Setup& setup,
+                        const std::vector<Measurement>& rows,
+                        const std::string& log_path,
+                        const FactorGraphOptions& options, FactorGraph* graph) {
+  if (options.problem != nullptr) {
+    ProblemDeleter borrowed;
+    borrowed.owned = false;
+    graph->problem = std::unique_ptr<ceres::Problem, ProblemDeleter>(
+        options.problem, borrowed);
+  }
   ceres::Problem& problem = *graph->problem;
+  SharedParameters* shared = options.shared;
   graph->state_type = setup.state;
   graph->dim = setup.state_dim();
   const int n = graph->dim;
 
-  // States: the prior's time, then every distinct row time.
+  // States: the prior's time, then every distinct row (and extra) time.
+  std::vector<double> extra;
+  for (double t : options.extra_times) {
+    if (t > setup.prior_t) extra.push_back(t);
+  }
+  std::sort(extra.begin(), extra.end());
+  size_t next_extra = 0;
   graph->times.assign(1, setup.prior_t);
   std::vector<int> row_state(rows.size());
   for (size_t i = 0; i < rows.size(); ++i) {
+    for (; next_extra < extra.size() && extra[next_extra] < rows[i].t;
+         ++next_extra) {
+      if (extra[next_extra] > graph->times.back()) {
+        graph->times.push_back(extra[next_extra]);
+      }
+    }
     if (rows[i].t > graph->times.back()) graph->times.push_back(rows[i].t);
     row_state[i] = graph->num_states() - 1;
+  }
+  for (; next_extra < extra.size(); ++next_extra) {
+    if (extra[next_extra] > graph->times.back()) {
+      graph->times.push_back(extra[next_extra]);
+    }
   }
   const int num_states = graph->num_states();
   graph->states.resize(static_cast<size_t>(num_states) * n);
@@ -145,6 +194,12 @@ Status BuildFactorGraph(const Setup& setup,
     b.has_scale = spec.scale.enabled();
     b.scale_estimated = spec.scale.estimated();
     if (b.has_scale) b.scale = spec.scale.value[0];
+    if (shared != nullptr) {
+      if (b.bias_model == ParameterModel::kConstant) {
+        b.shared_bias = shared->bias[s].data();
+      }
+      if (b.has_scale) b.shared_scale = &shared->scale[s];
+    }
   }
   for (size_t i = 0; i < rows.size(); ++i) {
     SensorBlocks& b = graph->sensors[rows[i].sensor];
@@ -157,6 +212,7 @@ Status BuildFactorGraph(const Setup& setup,
   for (size_t s = 0; s < setup.sensors.size(); ++s) {
     SensorBlocks& b = graph->sensors[s];
     const ParameterSpec& bias = setup.sensors[s].bias;
+    if (b.shared_bias != nullptr) continue;
     b.bias_values.resize(b.bias_times.size() * b.bias_dim);
     for (int j = 0; j < b.num_bias_blocks(); ++j) {
       Eigen::Map<Eigen::VectorXd>(b.bias(j), b.bias_dim) = bias.value;
@@ -168,10 +224,17 @@ Status BuildFactorGraph(const Setup& setup,
   for (size_t s = 0; s < setup.sensors.size(); ++s) {
     SensorBlocks& b = graph->sensors[s];
     const SensorSpec& spec = setup.sensors[s];
-    for (int j = 0; j < b.num_bias_blocks(); ++j) {
+    // A shared block, and its prior, enter the problem once.
+    const bool add_bias = b.shared_bias == nullptr || !shared->bias_added[s];
+    const bool add_scale = b.shared_scale == nullptr || !shared->scale_added[s];
+    if (b.shared_bias != nullptr && b.num_bias_blocks() > 0) {
+      shared->bias_added[s] = true;
+    }
+    if (b.shared_scale != nullptr) shared->scale_added[s] = true;
+    for (int j = 0; j < b.num_bias_blocks() && add_bias; ++j) {
       problem.AddParameterBlock(b.bias(j), b.bias_dim);
     }
-    if (b.bias_model == ParameterModel::kConstant) {
+    if (b.bias_model == ParameterModel::kConstant && add_bias) {
       if (!b.bias_estimated) {
         problem.SetParameterBlockConstant(b.bias(0));
       } else if (spec.bias.has_prior) {
@@ -193,14 +256,14 @@ Status BuildFactorGraph(const Setup& setup,
             nullptr, b.bias(j - 1), b.bias(j));
       }
     }
-    if (b.has_scale) {
-      problem.AddParameterBlock(&b.scale, 1);
+    if (b.has_scale && add_scale) {
+      problem.AddParameterBlock(b.scale_block(), 1);
       if (!b.scale_estimated) {
-        problem.SetParameterBlockConstant(&b.scale);
+        problem.SetParameterBlockConstant(b.scale_block());
       } else if (spec.scale.has_prior) {
         problem.AddResidualBlock(
             MakeGaussianPrior(spec.scale.value, spec.scale.prior_cov), nullptr,
-            &b.scale);
+            b.scale_block());
       }
     }
   }
@@ -260,7 +323,7 @@ Status BuildFactorGraph(const Setup& setup,
       e.bias_block = j;
     }
     if (e.bias_block >= 0) e.blocks.push_back(b.bias(e.bias_block));
-    if (b.has_scale) e.blocks.push_back(&b.scale);
+    if (b.has_scale) e.blocks.push_back(b.scale_block());
     ceres::CostFunction* cost = MakeMeasurementCost(setup, m, dt);
     e.cost = cost;
     e.id = problem.AddResidualBlock(cost, losses[m.sensor], e.blocks);

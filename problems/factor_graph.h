@@ -31,9 +31,25 @@ struct SensorBlocks {
   bool scale_estimated = false;
   double scale = 0.0;
 
+  // Constant biases and scales shared between graphs (SharedParameters)
+  // live there; these point to them, or are null.
+  double* shared_bias = nullptr;
+  double* shared_scale = nullptr;
+
   int num_bias_blocks() const { return static_cast<int>(bias_times.size()); }
-  double* bias(int j) { return &bias_values[j * bias_dim]; }
-  const double* bias(int j) const { return &bias_values[j * bias_dim]; }
+  double* bias(int j) {
+    return shared_bias != nullptr ? shared_bias : &bias_values[j * bias_dim];
+  }
+  const double* bias(int j) const {
+    return shared_bias != nullptr ? shared_bias : &bias_values[j * bias_dim];
+  }
+  // The scale's parameter block.
+  double* scale_block() {
+    return shared_scale != nullptr ? shared_scale : &scale;
+  }
+  const double* scale_block() const {
+    return shared_scale != nullptr ? shared_scale : &scale;
+  }
 };
 
 // A measurement row in the graph.
@@ -46,6 +62,19 @@ struct MeasurementEntry {
   ceres::ResidualBlockId id = nullptr;
   const ceres::CostFunction* cost = nullptr;
   std::vector<double*> blocks;  // as passed to the cost
+};
+
+// Deletes the problem only if the graph made it: BuildFactorGraph may add
+// into a caller's problem instead (FactorGraphOptions::problem). Converts
+// from std::default_delete, so a std::unique_ptr<ceres::Problem> may be
+// assigned to FactorGraph::problem.
+struct ProblemDeleter {
+  ProblemDeleter() = default;
+  ProblemDeleter(std::default_delete<ceres::Problem>) {}  // NOLINT: implicit
+  bool owned = true;
+  void operator()(ceres::Problem* p) const {
+    if (owned) delete p;
+  }
 };
 
 class FactorGraph {
@@ -64,7 +93,7 @@ class FactorGraph {
   std::vector<ceres::ResidualBlockId> motion;
   std::vector<const ceres::CostFunction*> motion_costs;
   ceres::ResidualBlockId prior = nullptr;
-  std::unique_ptr<ceres::Problem> problem;
+  std::unique_ptr<ceres::Problem, ProblemDeleter> problem;
 
   int num_states() const { return static_cast<int>(times.size()); }
   double* state(int k) { return &states[static_cast<size_t>(k) * dim]; }
@@ -74,14 +103,46 @@ class FactorGraph {
 
   // Every parameter block that is estimated, in an elimination order that
   // keeps the information matrix banded: each state followed by the random-
-  // walk bias blocks at its time, then the constant biases and scales.
+  // walk bias blocks at its time, then the constant biases and scales
+  // (left out with include_constants = false, e.g. when they are shared
+  // between graphs and listed once by the caller).
   struct Block {
     double* data;
     int size;
     std::string label;  // "state 12", "bias gnss", "scale beacon_1", ...
   };
-  std::vector<Block> OrderedBlocks() const;
+  std::vector<Block> OrderedBlocks(bool include_constants = true) const;
 };
+
+// Constant biases and scales shared by several graphs built into one
+// problem (the calibrator: one graph per log, one calibration). One entry
+// per setup sensor; the first graph with rows of a sensor adds its blocks,
+// and their priors, to the problem, so that a prior is counted once.
+struct SharedParameters {
+  SharedParameters() = default;
+  explicit SharedParameters(const Setup& setup);
+  SharedParameters(const SharedParameters&) = delete;
+  SharedParameters& operator=(const SharedParameters&) = delete;
+
+  std::vector<std::vector<double>> bias;  // the value, or zeros
+  std::vector<double> scale;
+  std::vector<bool> bias_added;  // the block is in the problem
+  std::vector<bool> scale_added;
+};
+
+struct FactorGraphOptions {
+  // Add into this problem (made with FactorGraphProblemOptions(), outliving
+  // the graph) instead of the graph's own.
+  ceres::Problem* problem = nullptr;
+  // Constant biases and scales live here (made for the same setup).
+  SharedParameters* shared = nullptr;
+  // More state times besides the prior's and the rows' (e.g. a truth's);
+  // those before the prior's time are ignored. Any order.
+  std::vector<double> extra_times;
+};
+
+// The options a problem needs to hold a graph: it owns costs and losses.
+ceres::Problem::Options FactorGraphProblemOptions();
 
 // Builds the graph of sorted, checked rows (ReadLog's output). The states
 // start at the prior's mean; see solver/initializer.h for a better start.
@@ -89,6 +150,10 @@ class FactorGraph {
 Status BuildFactorGraph(const Setup& setup,
                         const std::vector<Measurement>& rows,
                         const std::string& log_path, FactorGraph* graph);
+Status BuildFactorGraph(const Setup& setup,
+                        const std::vector<Measurement>& rows,
+                        const std::string& log_path,
+                        const FactorGraphOptions& options, FactorGraph* graph);
 
 // The building blocks, shared with the sliding window.
 
