@@ -19,7 +19,8 @@
 //
 //   build-perf/batch_bench --benchmark_repetitions=5
 //
-// FGS_BENCH_STATES=N sets another number of states (e.g. for callgrind).
+// FGS_BENCH_STATES=N sets another number of states (e.g. for callgrind);
+// FGS_BENCH_CERES_REPORT=1 prints Ceres's full report of each solve.
 
 #include <unistd.h>
 
@@ -206,6 +207,9 @@ void RunPhase(benchmark::State& state, Phase phase) {
       case Phase::kSolve:
         CheckOk(state, SolveGraph(options, graph.get(), &summary, &converged));
         iterations = static_cast<double>(summary.iterations.size()) - 1.0;
+        if (std::getenv("FGS_BENCH_CERES_REPORT") != nullptr) {
+          std::fprintf(stderr, "%s\n", summary.FullReport().c_str());
+        }
         break;
       case Phase::kCovariance: {
         // What SmoothLog does after the solve: linearise, factorise, one

@@ -1,6 +1,8 @@
 #include "solver/batch_smoother.h"
 
+#include <algorithm>
 #include <cmath>
+#include <memory>
 
 #include "glog/logging.h"
 #include "solver/block_matrix.h"
@@ -10,10 +12,13 @@
 namespace fgs {
 namespace {
 
-// Re-linearises at the solver's answer in square-root form, takes
-// Gauss-Newton steps while they lower the cost (on a linear problem one step
-// lands on the exact answer, free of the normal equations' rounding), and
-// returns the marginal covariance of every block at the final point.
+// Re-linearises at the solver's answer in square-root form and takes a
+// Gauss-Newton step if it lowers the cost (on a linear problem one step lands
+// on the exact answer, free of the normal equations' rounding). The marginal
+// covariances come from that linearisation when the step moved no component
+// by more than 1e-8 of its standard deviation (the Jacobians, and so the
+// covariances, are then the same to that order); otherwise the problem is
+// re-linearised at the new point and the step repeated, at most twice more.
 Status PolishAndInvert(const std::vector<FactorGraph::Block>& blocks,
                        FactorGraph* graph, std::vector<Eigen::MatrixXd>* covs,
                        double* final_cost) {
@@ -22,7 +27,8 @@ Status PolishAndInvert(const std::vector<FactorGraph::Block>& blocks,
   auto linearize = [&](BlockQr* qr, double* cost) {
     FGS_RETURN_IF_ERROR(Linearize(*graph->problem, blocks, qr, cost));
     const Status factored = qr->Factorize(labels);
-    if (!factored.ok()) return Status::Error("covariance: " + factored.message());
+    if (!factored.ok())
+      return Status::Error("covariance: " + factored.message());
     return Status::Ok();
   };
   auto add = [&](const Eigen::VectorXd& dx) {
@@ -32,24 +38,49 @@ Status PolishAndInvert(const std::vector<FactorGraph::Block>& blocks,
       o += b.size;
     }
   };
-  BlockQr qr(sizes);
-  FGS_RETURN_IF_ERROR(linearize(&qr, final_cost));
-  for (int pass = 0; pass < 2; ++pass) {
-    const Eigen::VectorXd dx = qr.Step();
-    if (!dx.allFinite() || dx.lpNorm<Eigen::Infinity>() < 1e-14) break;
-    add(dx);
-    BlockQr next(sizes);
-    double cost = 0.0;
-    FGS_RETURN_IF_ERROR(linearize(&next, &cost));
-    if (!(cost <= *final_cost)) {
-      add(-dx);  // no better: keep the previous point and its factor
-      break;
+  // True if |dx_i| <= 1e-8 sigma_i for every component.
+  auto negligible = [&](const Eigen::VectorXd& dx,
+                        const BlockSymmetricMatrix& sigma) {
+    size_t o = 0;
+    for (size_t j = 0; j < blocks.size(); ++j) {
+      const Eigen::MatrixXd& s =
+          *sigma.Find(static_cast<int>(j), static_cast<int>(j));
+      for (int i = 0; i < blocks[j].size; ++i) {
+        if (!(std::abs(dx[o + i]) <= 1e-8 * std::sqrt(std::max(s(i, i), 0.0))))
+          return false;
+      }
+      o += blocks[j].size;
     }
-    *final_cost = cost;
-    qr = std::move(next);
+    return true;
+  };
+  auto qr = std::make_unique<BlockQr>(sizes);
+  FGS_RETURN_IF_ERROR(linearize(qr.get(), final_cost));
+  BlockSymmetricMatrix sigma{{}};
+  for (int pass = 0;; ++pass) {
+    const Eigen::VectorXd dx = qr->Step();
+    bool moved = false;
+    if (dx.allFinite() && dx.lpNorm<Eigen::Infinity>() >= 1e-14) {
+      add(dx);
+      double cost = 0.0;
+      FGS_RETURN_IF_ERROR(EvaluateCost(*graph->problem, &cost));
+      // Ties within rounding count as no worse: near the optimum the exact
+      // step may evaluate a hair higher (seen: +3e-13 on a cost of 390).
+      if (cost <= *final_cost + 1e-12 * std::max(1.0, *final_cost)) {
+        *final_cost = cost;
+        moved = true;
+      } else {
+        add(-dx);  // no better: keep the previous point and its factor
+      }
+    }
+    sigma = qr->ToLdlt().SelectedInverse();
+    if (!moved || pass == 2 || negligible(dx, sigma)) break;
+    qr = std::make_unique<BlockQr>(sizes);
+    double cost = 0.0;
+    FGS_RETURN_IF_ERROR(linearize(qr.get(), &cost));
   }
-  const BlockSymmetricMatrix sigma = qr.ToLdlt().SelectedInverse();
-  for (size_t i = 0; i < blocks.size(); ++i) (*covs)[i] = *sigma.Find(i, i);
+  for (size_t i = 0; i < blocks.size(); ++i) {
+    (*covs)[i] = *sigma.Find(static_cast<int>(i), static_cast<int>(i));
+  }
   return Status::Ok();
 }
 
@@ -68,7 +99,8 @@ Status SolveGraph(const SmootherOptions& options, FactorGraph* graph,
   solver.gradient_tolerance = 1e-12;
   solver.parameter_tolerance = 1e-12;
   solver.minimizer_progress_to_stdout = false;
-  solver.logging_type = options.progress ? ceres::PER_MINIMIZER_ITERATION : ceres::SILENT;
+  solver.logging_type =
+      options.progress ? ceres::PER_MINIMIZER_ITERATION : ceres::SILENT;
   ceres::Solve(solver, graph->problem.get(), summary);
   *converged = summary->termination_type == ceres::CONVERGENCE;
   if (!std::isfinite(summary->final_cost)) {
@@ -102,7 +134,8 @@ Status SmoothLog(const Setup& setup, const std::vector<Measurement>& rows,
   const std::vector<FactorGraph::Block> blocks = graph.OrderedBlocks();
   std::vector<Eigen::MatrixXd> covs(blocks.size());
   if (options.compute_covariances) {
-    FGS_RETURN_IF_ERROR(PolishAndInvert(blocks, &graph, &covs, &result->final_cost));
+    FGS_RETURN_IF_ERROR(
+        PolishAndInvert(blocks, &graph, &covs, &result->final_cost));
   }
 
   const int n = graph.dim;
@@ -110,7 +143,8 @@ Status SmoothLog(const Setup& setup, const std::vector<Measurement>& rows,
   result->x.resize(graph.num_states());
   result->P.resize(graph.num_states());
   std::unordered_map<const double*, int> block_index;
-  for (size_t i = 0; i < blocks.size(); ++i) block_index[blocks[i].data] = static_cast<int>(i);
+  for (size_t i = 0; i < blocks.size(); ++i)
+    block_index[blocks[i].data] = static_cast<int>(i);
   auto cov_of = [&](const double* data, int size) -> Eigen::MatrixXd {
     auto it = block_index.find(data);
     if (it == block_index.end() || !options.compute_covariances) {

@@ -14,11 +14,30 @@ std::vector<int> BlockSizes(const std::vector<FactorGraph::Block>& blocks) {
   return sizes;
 }
 
-std::vector<std::string> BlockLabels(const std::vector<FactorGraph::Block>& blocks) {
+std::vector<std::string> BlockLabels(
+    const std::vector<FactorGraph::Block>& blocks) {
   std::vector<std::string> labels;
   labels.reserve(blocks.size());
   for (const auto& b : blocks) labels.push_back(b.label);
   return labels;
+}
+
+Status EvaluateCost(ceres::Problem& problem, double* cost) {
+  std::vector<ceres::ResidualBlockId> ids;
+  problem.GetResidualBlocks(&ids);
+  Eigen::VectorXd r;
+  *cost = 0.0;
+  for (ceres::ResidualBlockId id : ids) {
+    r.resize(problem.GetCostFunctionForResidualBlock(id)->num_residuals());
+    double c = 0.0;
+    if (!problem.EvaluateResidualBlock(id, /*apply_loss_function=*/true, &c,
+                                       r.data(), nullptr) ||
+        !std::isfinite(c)) {
+      return Status::Error("a residual is not finite");
+    }
+    *cost += c;
+  }
+  return Status::Ok();
 }
 
 Status Linearize(ceres::Problem& problem,
@@ -26,7 +45,8 @@ Status Linearize(ceres::Problem& problem,
                  double* cost) {
   std::unordered_map<const double*, int> index;
   index.reserve(blocks.size() * 2);
-  for (size_t i = 0; i < blocks.size(); ++i) index[blocks[i].data] = static_cast<int>(i);
+  for (size_t i = 0; i < blocks.size(); ++i)
+    index[blocks[i].data] = static_cast<int>(i);
   *cost = 0.0;
   std::vector<ceres::ResidualBlockId> ids;
   problem.GetResidualBlocks(&ids);

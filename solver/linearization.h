@@ -22,8 +22,13 @@ Status Linearize(ceres::Problem& problem,
                  const std::vector<FactorGraph::Block>& blocks, BlockQr* qr,
                  double* cost);
 
+// *cost = |r|^2 / 2 with robust losses applied, residuals only (no
+// Jacobians). Fails if a residual is not finite.
+Status EvaluateCost(ceres::Problem& problem, double* cost);
+
 std::vector<int> BlockSizes(const std::vector<FactorGraph::Block>& blocks);
-std::vector<std::string> BlockLabels(const std::vector<FactorGraph::Block>& blocks);
+std::vector<std::string> BlockLabels(
+    const std::vector<FactorGraph::Block>& blocks);
 
 }  // namespace fgs
 
