@@ -8,11 +8,18 @@
 //   F = -B^-1 A and its noise Q = B^-1 B^-T (r is whitened);
 // - update: the whitened measurement residuals at a state, r(x) with
 //   J = dr/dx, are an observation  -r = J dx + n,  n ~ N(0, I), applied as an
-//   iterated EKF update (relinearised a few times). Biases and scales are held
-//   at their prior values, and the earlier state of a two-state factor at its
-//   filtered estimate.
+//   iterated EKF update (relinearised a few times);
+// - a two-state factor (distance, heading_change) ties this state to the one
+//   at its sensor's previous row: the filter carries a clone of that state
+//   (stochastic cloning), so both ends keep their correlation;
+// - the filter's state is augmented with every estimated constant bias and
+//   scale (from its prior, or a flat stand-in without one) and the current
+//   value of every random-walk bias (stepped by Q dt between its rows), so
+//   that a biased sensor is not trusted as if it were unbiased.
 // For a linear-Gaussian problem the forward pass is the Kalman filter and the
-// backward pass the RTS smoother.
+// backward pass the RTS smoother (the backward pass runs on the state and
+// parameters, not on the clones, so with two-state factors it is an
+// approximation: good enough for a starting point).
 
 #ifndef FGS_SOLVER_INITIALIZER_H_
 #define FGS_SOLVER_INITIALIZER_H_
