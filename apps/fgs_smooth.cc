@@ -15,7 +15,7 @@ DEFINE_string(out, "", "output: every state with its covariance (CSV)");
 DEFINE_string(biases_out, "", "output: every estimated bias and scale with its covariance (CSV)");
 DEFINE_string(initial_guess, "smoother",
               "starting point: smoother (EKF + RTS pass), filter (EKF pass) or prior");
-DEFINE_int32(max_iterations, 100, "solver iterations at most (1 to 10000)");
+DEFINE_int32(max_iterations, 500, "solver iterations at most (1 to 10000)");
 DEFINE_int32(threads, 1, "threads for the solver (1 to 64)");
 DEFINE_bool(allow_unconverged, false, "write the result, with a warning, even if the solver did not converge");
 DEFINE_bool(progress, false, "log every solver iteration");

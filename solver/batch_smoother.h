@@ -22,7 +22,7 @@ namespace fgs {
 
 struct SmootherOptions {
   InitialGuess initial_guess = InitialGuess::kSmoother;
-  int max_iterations = 100;
+  int max_iterations = 500;
   int num_threads = 1;
   bool compute_covariances = true;
   // Log each solver iteration with glog.
@@ -49,9 +49,38 @@ Status SmoothLog(const Setup& setup, const std::vector<Measurement>& rows,
                  const std::string& log_path, const SmootherOptions& options,
                  SmootherResult* result);
 
-// Solves an already built graph in place (states, biases and scales).
+// Solves an already built graph in place (states, biases and scales) with
+// Ceres (Levenberg-Marquardt, SPARSE_NORMAL_CHOLESKY on SuiteSparse).
+//
+// With hand_over, Ceres stops as soon as a step shows that its quadratic
+// model holds: a successful step whose gain ratio (actual over predicted
+// decrease) is 1 to within 1e-6 (the cost is quadratic over the whole step,
+// as on a linear problem), or to within 10 % for a step that lowered the cost
+// by less than 0.5, i.e. moved the estimate by less than one standard
+// deviation in the joint Mahalanobis norm. The caller then finishes with
+// PolishAndComputeCovariances, whose Gauss-Newton passes in square-root form
+// converge from there (and are more accurate than Ceres's normal equations);
+// *handed_over is then true and *converged false. SmoothLog does this, and
+// lets Ceres finish by its own criteria if the passes do not settle.
 Status SolveGraph(const SmootherOptions& options, FactorGraph* graph,
-                  ceres::Solver::Summary* summary, bool* converged);
+                  ceres::Solver::Summary* summary, bool* converged,
+                  bool hand_over = false, bool* handed_over = nullptr);
+
+// Gauss-Newton passes in square-root form (solver/block_qr.h) from the
+// graph's current point over `blocks` (FactorGraph::OrderedBlocks()), each
+// step kept only if it does not raise the cost, until a step moves no
+// component by more than 1e-8 of its standard deviation (at most four
+// passes); then the marginal covariance of every block, at the last
+// linearisation point (within that fraction of a standard deviation of the
+// estimate, so the Jacobians and the covariances are the same to that
+// order). *cost is the final cost; *settled tells whether the last step was
+// negligible, *passes (if given) how many linearisations it took. On a
+// linear problem the first step lands on the exact answer, free of the
+// normal equations' rounding.
+Status PolishAndComputeCovariances(
+    const std::vector<FactorGraph::Block>& blocks, FactorGraph* graph,
+    std::vector<Eigen::MatrixXd>* covs, double* cost, bool* settled,
+    int* passes = nullptr);
 
 }  // namespace fgs
 
