@@ -172,14 +172,15 @@ void BM_KalmanRts(benchmark::State& state) {
   state.counters["states"] = static_cast<double>(state.range(0));
 }
 
-// The phases. Each iteration rebuilds what the phase needs untimed.
+// The phases, as SmoothLog runs them. Each iteration rebuilds what the phase
+// needs untimed.
 enum class Phase { kBuild, kInitialGuess, kSolve, kCovariance };
 
 void RunPhase(benchmark::State& state, Phase phase) {
   const Problem& p =
       CachedProblem(kRadarSetup, static_cast<int>(state.range(0)));
   const SmootherOptions options;
-  double iterations = 0.0;
+  double iterations = 0.0, passes = 0.0;
   for (auto _ : state) {
     state.PauseTiming();
     auto graph = std::make_unique<FactorGraph>();
@@ -191,9 +192,10 @@ void RunPhase(benchmark::State& state, Phase phase) {
       }
     }
     ceres::Solver::Summary summary;
-    bool converged = false;
+    bool converged = false, handed_over = false;
     if (phase == Phase::kCovariance) {
-      CheckOk(state, SolveGraph(options, graph.get(), &summary, &converged));
+      CheckOk(state, SolveGraph(options, graph.get(), &summary, &converged,
+                                /*hand_over=*/true, &handed_over));
     }
     state.ResumeTiming();
     switch (phase) {
@@ -205,24 +207,26 @@ void RunPhase(benchmark::State& state, Phase phase) {
         InitializeStates(options.initial_guess, graph.get());
         break;
       case Phase::kSolve:
-        CheckOk(state, SolveGraph(options, graph.get(), &summary, &converged));
+        CheckOk(state, SolveGraph(options, graph.get(), &summary, &converged,
+                                  /*hand_over=*/true, &handed_over));
         iterations = static_cast<double>(summary.iterations.size()) - 1.0;
         if (std::getenv("FGS_BENCH_CERES_REPORT") != nullptr) {
           std::fprintf(stderr, "%s\n", summary.FullReport().c_str());
         }
         break;
       case Phase::kCovariance: {
-        // What SmoothLog does after the solve: linearise, factorise, one
-        // Gauss-Newton polish step tried (and kept only if it helps), the
-        // selected inverse.
+        // Square-root Gauss-Newton passes (linearise, block QR, step) and
+        // the selected inverse.
         const std::vector<FactorGraph::Block> blocks = graph->OrderedBlocks();
-        BlockQr qr(BlockSizes(blocks));
+        std::vector<Eigen::MatrixXd> covs;
         double cost = 0.0;
-        CheckOk(state, Linearize(*graph->problem, blocks, &qr, &cost));
-        CheckOk(state, qr.Factorize(BlockLabels(blocks)));
-        benchmark::DoNotOptimize(qr.Step().data());
-        const BlockSymmetricMatrix sigma = qr.ToLdlt().SelectedInverse();
-        benchmark::DoNotOptimize(sigma.Find(0, 0)->data());
+        bool settled = false;
+        int n = 0;
+        CheckOk(state, PolishAndComputeCovariances(blocks, graph.get(), &covs,
+                                                   &cost, &settled, &n));
+        if (!settled) state.SkipWithError("the passes did not settle");
+        passes = n;
+        benchmark::DoNotOptimize(covs.back().data());
         break;
       }
     }
@@ -231,6 +235,7 @@ void RunPhase(benchmark::State& state, Phase phase) {
     state.ResumeTiming();
   }
   if (phase == Phase::kSolve) state.counters["iterations"] = iterations;
+  if (phase == Phase::kCovariance) state.counters["passes"] = passes;
 }
 
 void BM_PhaseBuildGraph(benchmark::State& state) {
@@ -304,10 +309,24 @@ class RatioReporter : public benchmark::ConsoleReporter {
         continue;
       std::printf(
           "ratio SmoothLog / KalmanRts at %s states (%s): %.1f in real time, "
-          "%.1f in CPU "
-          "time\n",
+          "%.1f in CPU time\n",
           args.c_str(), median_.empty() ? "single runs" : "medians",
           batch.real / rts->second.real, batch.cpu / rts->second.cpu);
+      // The phases' share of SmoothLog; the rest is OrderedBlocks, the
+      // result's assembly and the graph's teardown.
+      Times sum;
+      for (const char* phase :
+           {"BM_PhaseBuildGraph/", "BM_PhaseInitialGuess/",
+            "BM_PhaseCeresSolve/", "BM_PhaseCovariances/"}) {
+        const auto it = all.find(phase + args);
+        if (it == all.end()) return;
+        sum.real += it->second.real;
+        sum.cpu += it->second.cpu;
+      }
+      std::printf(
+          "phases sum to %.0f ms real, %.0f ms CPU; SmoothLog's rest: %.0f ms "
+          "real, %.0f ms CPU\n",
+          sum.real, sum.cpu, batch.real - sum.real, batch.cpu - sum.cpu);
     }
   }
 

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <memory>
 
+#include "ceres/iteration_callback.h"
 #include "glog/logging.h"
 #include "solver/block_matrix.h"
 #include "solver/block_qr.h"
@@ -12,16 +13,34 @@
 namespace fgs {
 namespace {
 
-// Re-linearises at the solver's answer in square-root form and takes a
-// Gauss-Newton step if it lowers the cost (on a linear problem one step lands
-// on the exact answer, free of the normal equations' rounding). The marginal
-// covariances come from that linearisation when the step moved no component
-// by more than 1e-8 of its standard deviation (the Jacobians, and so the
-// covariances, are then the same to that order); otherwise the problem is
-// re-linearised at the new point and the step repeated, at most twice more.
-Status PolishAndInvert(const std::vector<FactorGraph::Block>& blocks,
-                       FactorGraph* graph, std::vector<Eigen::MatrixXd>* covs,
-                       double* final_cost) {
+// The most linearisations PolishAndComputeCovariances makes.
+constexpr int kMaxPasses = 4;
+
+// The hand-over test of SolveGraph, run by Ceres after every iteration.
+class HandOver : public ceres::IterationCallback {
+ public:
+  ceres::CallbackReturnType operator()(
+      const ceres::IterationSummary& s) override {
+    const double off = std::abs(s.relative_decrease - 1.0);
+    if (s.iteration > 0 && s.step_is_successful && s.cost_change >= 0.0 &&
+        (off < 1e-6 || (s.cost_change < 0.5 && off < 0.1))) {
+      handed_over = true;
+      return ceres::SOLVER_TERMINATE_SUCCESSFULLY;
+    }
+    return ceres::SOLVER_CONTINUE;
+  }
+  bool handed_over = false;
+};
+
+}  // namespace
+
+Status PolishAndComputeCovariances(
+    const std::vector<FactorGraph::Block>& blocks, FactorGraph* graph,
+    std::vector<Eigen::MatrixXd>* covs, double* final_cost, bool* settled,
+    int* passes) {
+  covs->resize(blocks.size());
+  *settled = false;
+  if (passes != nullptr) *passes = 1;
   const std::vector<int> sizes = BlockSizes(blocks);
   const std::vector<std::string> labels = BlockLabels(blocks);
   auto linearize = [&](BlockQr* qr, double* cost) {
@@ -40,22 +59,21 @@ Status PolishAndInvert(const std::vector<FactorGraph::Block>& blocks,
   };
   // True if |dx_i| <= 1e-8 sigma_i for every component.
   auto negligible = [&](const Eigen::VectorXd& dx,
-                        const BlockSymmetricMatrix& sigma) {
-    size_t o = 0;
-    for (size_t j = 0; j < blocks.size(); ++j) {
-      const Eigen::MatrixXd& s =
-          *sigma.Find(static_cast<int>(j), static_cast<int>(j));
-      for (int i = 0; i < blocks[j].size; ++i) {
-        if (!(std::abs(dx[o + i]) <= 1e-8 * std::sqrt(std::max(s(i, i), 0.0))))
-          return false;
-      }
-      o += blocks[j].size;
+                        const Eigen::VectorXd& std_dev) {
+    for (Eigen::Index i = 0; i < dx.size(); ++i) {
+      if (!(std::abs(dx[i]) <= 1e-8 * std_dev[i])) return false;
     }
     return true;
   };
   auto qr = std::make_unique<BlockQr>(sizes);
   FGS_RETURN_IF_ERROR(linearize(qr.get(), final_cost));
+  // The covariances of the first factor: the scale of the negligible test
+  // in every pass (the later points lie within a small fraction of a
+  // standard deviation of it), and the answer unless the problem is
+  // re-linearised.
   BlockSymmetricMatrix sigma{{}};
+  Eigen::VectorXd std_dev(qr->dim());
+  bool sigma_is_current = false;
   for (int pass = 0;; ++pass) {
     const Eigen::VectorXd dx = qr->Step();
     bool moved = false;
@@ -72,22 +90,34 @@ Status PolishAndInvert(const std::vector<FactorGraph::Block>& blocks,
         add(-dx);  // no better: keep the previous point and its factor
       }
     }
-    sigma = qr->ToLdlt().SelectedInverse();
-    if (!moved || pass == 2 || negligible(dx, sigma)) break;
+    if (pass == 0) {
+      sigma = qr->ToLdlt().SelectedInverse();
+      sigma_is_current = true;
+      for (size_t j = 0; j < blocks.size(); ++j) {
+        const Eigen::MatrixXd& s =
+            *sigma.Find(static_cast<int>(j), static_cast<int>(j));
+        std_dev.segment(qr->offset(static_cast<int>(j)), blocks[j].size) =
+            s.diagonal().cwiseMax(0.0).cwiseSqrt();
+      }
+    }
+    *settled = dx.allFinite() && negligible(dx, std_dev);
+    if (!moved || pass + 1 == kMaxPasses || *settled) break;
     qr = std::make_unique<BlockQr>(sizes);
+    if (passes != nullptr) ++*passes;
+    sigma_is_current = false;
     double cost = 0.0;
     FGS_RETURN_IF_ERROR(linearize(qr.get(), &cost));
   }
+  if (!sigma_is_current) sigma = qr->ToLdlt().SelectedInverse();
   for (size_t i = 0; i < blocks.size(); ++i) {
     (*covs)[i] = *sigma.Find(static_cast<int>(i), static_cast<int>(i));
   }
   return Status::Ok();
 }
 
-}  // namespace
-
 Status SolveGraph(const SmootherOptions& options, FactorGraph* graph,
-                  ceres::Solver::Summary* summary, bool* converged) {
+                  ceres::Solver::Summary* summary, bool* converged,
+                  bool hand_over, bool* handed_over) {
   ceres::Solver::Options solver;
   solver.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
   solver.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
@@ -101,7 +131,10 @@ Status SolveGraph(const SmootherOptions& options, FactorGraph* graph,
   solver.minimizer_progress_to_stdout = false;
   solver.logging_type =
       options.progress ? ceres::PER_MINIMIZER_ITERATION : ceres::SILENT;
+  HandOver hand_over_test;
+  if (hand_over) solver.callbacks.push_back(&hand_over_test);
   ceres::Solve(solver, graph->problem.get(), summary);
+  if (handed_over != nullptr) *handed_over = hand_over_test.handed_over;
   *converged = summary->termination_type == ceres::CONVERGENCE;
   if (!std::isfinite(summary->final_cost)) {
     return Status::Error("the solver reached a non-finite cost");
@@ -109,6 +142,7 @@ Status SolveGraph(const SmootherOptions& options, FactorGraph* graph,
   if (summary->termination_type == ceres::FAILURE) {
     return Status::Error("the solver failed: " + summary->message);
   }
+  if (hand_over_test.handed_over) return Status::Ok();
   if (!*converged && !options.allow_unconverged) {
     return Status::Error("the solver did not converge in " +
                          std::to_string(summary->iterations.size()) +
@@ -127,15 +161,35 @@ Status SmoothLog(const Setup& setup, const std::vector<Measurement>& rows,
   FactorGraph graph;
   FGS_RETURN_IF_ERROR(BuildFactorGraph(setup, rows, log_path, &graph));
   InitializeStates(options.initial_guess, &graph);
-  FGS_RETURN_IF_ERROR(
-      SolveGraph(options, &graph, &result->summary, &result->converged));
+  // With covariances, Ceres hands over to the square-root Gauss-Newton
+  // passes once its steps are Gauss-Newton steps (see SolveGraph).
+  bool handed_over = false;
+  FGS_RETURN_IF_ERROR(SolveGraph(options, &graph, &result->summary,
+                                 &result->converged,
+                                 options.compute_covariances, &handed_over));
   result->final_cost = result->summary.final_cost;
 
   const std::vector<FactorGraph::Block> blocks = graph.OrderedBlocks();
   std::vector<Eigen::MatrixXd> covs(blocks.size());
   if (options.compute_covariances) {
-    FGS_RETURN_IF_ERROR(
-        PolishAndInvert(blocks, &graph, &covs, &result->final_cost));
+    bool settled = false;
+    FGS_RETURN_IF_ERROR(PolishAndComputeCovariances(
+        blocks, &graph, &covs, &result->final_cost, &settled));
+    if (handed_over && settled) result->converged = true;
+    if (handed_over && !settled) {
+      // The passes did not settle where Ceres handed over: Ceres finishes
+      // by its own criteria (its iterations appended to the first run's),
+      // and the passes run again from its answer.
+      ceres::Solver::Summary first = result->summary;
+      FGS_RETURN_IF_ERROR(
+          SolveGraph(options, &graph, &result->summary, &result->converged));
+      first.iterations.insert(first.iterations.end(),
+                              result->summary.iterations.begin() + 1,
+                              result->summary.iterations.end());
+      result->summary.iterations = std::move(first.iterations);
+      FGS_RETURN_IF_ERROR(PolishAndComputeCovariances(
+          blocks, &graph, &covs, &result->final_cost, &settled));
+    }
   }
 
   const int n = graph.dim;

@@ -56,23 +56,46 @@ class BlockQr {
   BlockLdlt ToLdlt() const;
 
  private:
-  struct RowGroup {
-    std::vector<int> blocks;  // ascending
-    Eigen::MatrixXd J;        // columns: the blocks in order
-    Eigen::VectorXd r;
+  // A group of rows over a few blocks: [J r] column-major, rows x (width + 1),
+  // the columns of its blocks in ascending block order, in data_.
+  struct Group {
+    int rows = 0;
+    int width = 0;
+    int num_blocks = 0;
+    int next = -1;         // the next pending group of the same first block
+    size_t blocks_at = 0;  // in group_blocks_
+    size_t data_at = 0;    // in data_
   };
-  void Push(RowGroup group);
+  // One block of R's block row j: R_ji, size_j x size_i column-major.
+  struct Entry {
+    int block = 0;
+    size_t data_at = 0;  // in r_data_
+  };
+  // Appends a group over blocks (ascending, given) with its data.
+  int NewGroup(const int* blocks, int num_blocks, int rows, int width);
+  void Push(int group);
+  Eigen::Map<const Eigen::MatrixXd> EntryMatrix(int j, int e) const;
 
   std::vector<int> sizes_;
   std::vector<int> offsets_;
-  std::vector<std::vector<RowGroup>> pending_;  // by first block
-  // Block row j of R: (j, R_jj) then (i, R_ji) for i > j; and z_j.
-  std::vector<std::vector<std::pair<int, Eigen::MatrixXd>>> r_rows_;
-  std::vector<Eigen::VectorXd> z_;
+  // Pending row groups, by first block: a list through Group::next, kept in
+  // the order the groups came.
+  std::vector<Group> groups_;
+  std::vector<int> group_blocks_;
+  std::vector<double> data_;
+  std::vector<int> head_, tail_;
+  // Block row j of R: entries entry_begin_[j] .. entry_begin_[j + 1] - 1,
+  // (j, R_jj upper triangular) first, then (i, R_ji) for i > j ascending;
+  // z_j at offset(j) in z_.
+  std::vector<int> entry_begin_;
+  std::vector<Entry> entries_;
+  std::vector<double> r_data_;
+  Eigen::VectorXd z_;
   // Squared norm of every column of J over all rows added: the scale against
   // which a diagonal of R that cancellation has left at rounding level (a
   // block seen only in a fixed combination with an earlier one) is judged.
   Eigen::VectorXd column_norm2_;
+  bool factorized_ = false;
 };
 
 }  // namespace fgs
