@@ -44,7 +44,8 @@ const Workload& GetWorkload(const std::string& scenario) {
   Simulation sim;
   CHECK(Simulate(w.setup, 2000.0, 42, &sim).ok());
   for (const Measurement& m : sim.rows) {
-    if (w.steps.empty() || m.t != w.steps.back().front().t) w.steps.emplace_back();
+    if (w.steps.empty() || m.t != w.steps.back().front().t)
+      w.steps.emplace_back();
     w.steps.back().push_back(m);
   }
   return w;
@@ -87,7 +88,8 @@ void WindowStep(benchmark::State& state, const std::string& scenario,
     const double cpu_start = thread_cpu();
     const Clock::time_point start = Clock::now();
     step();
-    const double s = std::chrono::duration<double>(Clock::now() - start).count();
+    const double s =
+        std::chrono::duration<double>(Clock::now() - start).count();
     cpu_seconds.push_back(thread_cpu() - cpu_start);
     state.SetIterationTime(s);
     seconds.push_back(s);
@@ -95,8 +97,8 @@ void WindowStep(benchmark::State& state, const std::string& scenario,
   auto quantile = [](std::vector<double>& v, double q) {
     if (v.empty()) return 0.0;
     std::sort(v.begin(), v.end());
-    const size_t i = std::min(v.size() - 1,
-                              static_cast<size_t>(q * (v.size() - 1) + 0.5));
+    const size_t i =
+        std::min(v.size() - 1, static_cast<size_t>(q * (v.size() - 1) + 0.5));
     return v[i] * 1e6;
   };
   state.counters["median_us"] = quantile(seconds, 0.5);

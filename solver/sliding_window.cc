@@ -34,13 +34,39 @@ double SecondsSince(Clock::time_point start) {
 struct Block {
   enum class Kind { kState, kWalk, kBias, kScale };
   Kind kind = Kind::kState;
-  double t = kNoTime;  // states and random-walk biases; kNoTime: constants
-  int sensor = -1;     // biases and scales
-  bool fixed = false;  // held at its value (a calibrated parameter)
-  std::vector<double> x;
-  Block* state = nullptr;  // kWalk: the state at its time, while it is live
-  int order = -1;          // column block in the current factorisation
+  double t = kNoTime;     // states and random-walk biases; kNoTime: constants
+  int sensor = -1;        // biases and scales
+  bool fixed = false;     // held at its value (a calibrated parameter)
+  uint64_t id = 0;        // unique over the run: the factorisation's key
+  std::vector<double> x;  // the current estimate, x_ref + dx
+  std::vector<double> x_ref;  // the origin of dx, fixed for the block's life
+  Block* state = nullptr;     // kWalk: the state at its time, while it is live
+  int order = -1;             // column block in the current factorisation
+  // A factor touching it was added, removed or relinearised since the last
+  // factorisation: its elimination must be redone.
+  bool dirty = true;
   int size() const { return static_cast<int>(x.size()); }
+};
+
+// A factor's rows in the window's coordinates dx = x - x_ref, linearised at
+// some point x_lin:  r(x) ~ rhs + sum_k J_k dx_k,
+// rhs = r(x_lin) + sum_k J_k (x_ref_k - x_lin_k). With a robust loss, the
+// rows are the loss-corrected ones and raw_* the uncorrected model.
+struct Linearization {
+  bool valid = false;
+  std::vector<int> free;  // indices into Factor::blocks of the free blocks
+  std::vector<std::vector<double>> J;  // per free block, row-major m x size
+  std::vector<double> rhs;
+  std::vector<std::vector<double>> raw_J;
+  std::vector<double> raw_rhs;
+  double sqrt_rho1 = 1.0;  // the loss's sqrt(rho') at x_lin
+};
+
+// Blocks in elimination order, with their keys and sizes for WindowQr.
+struct Ordering {
+  std::vector<Block*> blocks;
+  std::vector<uint64_t> keys;
+  std::vector<int> sizes;
 };
 
 // A cost of the window: a Ceres cost function over some blocks.
@@ -61,8 +87,10 @@ struct Factor {
   // factors with time <= t.
   double t = kNoTime;
   Measurement row;  // kMeasurement
-  bool Touches(const Block* b) const {
-    return std::find(blocks.begin(), blocks.end(), b) != blocks.end();
+  Linearization lin;
+  // A LinearFactor: its linearisation is exact everywhere.
+  bool linear() const {
+    return kind != Kind::kMotion && kind != Kind::kMeasurement;
   }
 };
 
@@ -133,8 +161,8 @@ Status ValidateWindowOptions(const WindowOptions& options) {
   if (options.max_iterations < 1 || options.max_iterations > 1000) {
     return Status::Error("max_iterations must be in 1..1000");
   }
-  if (!(options.model_tolerance > 0.0)) {
-    return Status::Error("model_tolerance must be positive");
+  if (!(options.linearization_tolerance > 0.0)) {
+    return Status::Error("linearization_tolerance must be positive");
   }
   return Status::Ok();
 }
@@ -178,16 +206,23 @@ struct SlidingWindow::Impl {
   bool PassesGate(const Measurement& m);
   bool IsAnchor(const Block* state) const;
 
+  std::unique_ptr<Block> NewBlock(Block::Kind kind, double t, const double* x,
+                                  int size);
+
   // Process's parts.
-  Status SolveSquareRoot(Eigen::VectorXd* applied);
+  void Number(Ordering* o);
+  void Offset(const Block& b, double sign, std::vector<double>* d) const;
+  Status LinearizeFactor(Factor* f);
+  Status IsStale(Factor* f, bool* stale);
+  void AddRowsOf(const Factor& f, WindowQr* qr);
+  Status Factorize(WindowQr* qr, const Ordering& o, int dropped,
+                   int first_dirty, int num_marginalized, double t_limit);
+  void SetFromStep(const WindowQr& qr, const Ordering& o,
+                   const Eigen::VectorXd& dx);
+  Status Solve();
   Status SolveCeres();
-  Status Linearize(WindowQr* qr, double t_limit, double* cost);
-  Status EvaluateCost(double* cost);
-  void Apply(const Eigen::VectorXd& dx, double scale);
-  Status Undetermined(int bad_block, int component) const;
   Status FilteredAt(Block* state, WindowEstimate* estimate);
-  void Marginalize(const std::vector<Block*>& leaving,
-                   const Eigen::VectorXd& applied);
+  void Marginalize(const std::vector<Block*>& leaving);
   WindowEstimate EstimateOf(const Block& state, const Eigen::MatrixXd& P) const;
   std::string Label(const Block& b) const;
 
@@ -203,12 +238,17 @@ struct SlidingWindow::Impl {
   std::vector<SensorState> sensors;
   std::vector<std::unique_ptr<Factor>> factors;
 
-  // The current factorisation's column blocks.
-  std::vector<Block*> order;
-  std::vector<int> sizes;
-  int num_leaving = 0;  // the first blocks of the order are marginalised
+  // The current factorisation's column blocks; the first num_leaving are
+  // marginalised at the end of the step.
+  Ordering main;
+  int num_leaving = 0;
   WindowQr qr;
-  WindowQr sub_qr;  // filtered estimates of inserted states
+  // How many leading blocks of qr's factorisation have been marginalised
+  // since it was made (-1: it is not to be reused).
+  int qr_dropped = -1;
+  WindowQr sub_qr;    // filtered estimates of inserted states
+  WindowQr final_qr;  // WindowEstimates
+  uint64_t next_id = 1;
 
   bool dirty = false;
   double reported_t = kNoTime;  // filtered estimates are reported after it
@@ -222,14 +262,14 @@ struct SlidingWindow::Impl {
   int drop_warnings = 0;
 
   // Linearisation scratch.
-  std::vector<std::vector<double>> jac_buffers;
   std::vector<double*> jac_ptrs;
   std::vector<const double*> jac_const;
   std::vector<int> jac_blocks;
   std::vector<double*> params;
   std::vector<std::pair<double*, int>> loss_jacobians;
   std::vector<double> residual;
-  std::vector<double> backup;
+  std::vector<double> predicted;
+  std::vector<double> dx_block;
 };
 
 SlidingWindow::Impl::Impl(const Setup& s, const WindowOptions& o)
@@ -237,11 +277,8 @@ SlidingWindow::Impl::Impl(const Setup& s, const WindowOptions& o)
   CHECK(ValidateWindowOptions(options).ok());
   n = setup.state_dim();
   state_angles = StateAngles(setup.state);
-  auto first = std::make_unique<Block>();
-  first->kind = Block::Kind::kState;
-  first->t = setup.prior_t;
-  first->x.assign(setup.prior_mean.data(),
-                  setup.prior_mean.data() + setup.prior_mean.size());
+  auto first =
+      NewBlock(Block::Kind::kState, setup.prior_t, setup.prior_mean.data(), n);
   Block* x0 = first.get();
   states.push_back(std::move(first));
   AddFactor(Factor::Kind::kPrior,
@@ -261,6 +298,7 @@ void SlidingWindow::Impl::AddFactor(Factor::Kind kind,
                                     const ceres::LossFunction* loss,
                                     const Measurement* row) {
   auto f = std::make_unique<Factor>();
+  for (Block* b : blocks) b->dirty = true;
   f->kind = kind;
   f->cost.reset(cost);
   f->loss = loss;
@@ -275,6 +313,7 @@ void SlidingWindow::Impl::RemoveFactor(const Factor* f) {
       factors.begin(), factors.end(),
       [f](const std::unique_ptr<Factor>& g) { return g.get() == f; });
   CHECK(it != factors.end());
+  for (Block* b : f->blocks) b->dirty = true;
   factors.erase(it);
 }
 
@@ -294,6 +333,18 @@ bool SlidingWindow::Impl::IsAnchor(const Block* state) const {
     if (s.anchor == state) return true;
   }
   return false;
+}
+
+std::unique_ptr<Block> SlidingWindow::Impl::NewBlock(Block::Kind kind, double t,
+                                                     const double* x,
+                                                     int size) {
+  auto b = std::make_unique<Block>();
+  b->kind = kind;
+  b->t = t;
+  b->id = next_id++;
+  b->x.assign(x, x + size);
+  b->x_ref = b->x;
+  return b;
 }
 
 std::string SlidingWindow::Impl::Label(const Block& b) const {
@@ -346,12 +397,9 @@ Block* SlidingWindow::Impl::FindOrInsertState(double t) {
   CHECK(it != begin) << "a row older than the window was not dropped";
   Block* a = (it - 1)->get();
   Block* b = it == states.end() ? nullptr : it->get();
-  auto s = std::make_unique<Block>();
-  s->kind = Block::Kind::kState;
-  s->t = t;
   ceres::CostFunction* to_new = MakeMotionCost(setup, t - a->t);
   const Eigen::VectorXd x = Predict(*a, to_new);
-  s->x.assign(x.data(), x.data() + n);
+  auto s = NewBlock(Block::Kind::kState, t, x.data(), n);
   Block* added = s.get();
   if (b != nullptr) {
     // Between two states: the motion factor a -> b becomes a -> s -> b.
@@ -372,11 +420,10 @@ Block* SlidingWindow::Impl::ConstantBlock(int sensor, bool is_scale) {
   if (slot != nullptr) return slot.get();
   const ParameterSpec& spec =
       is_scale ? setup.sensors[sensor].scale : setup.sensors[sensor].bias;
-  slot = std::make_unique<Block>();
-  slot->kind = is_scale ? Block::Kind::kScale : Block::Kind::kBias;
+  slot = NewBlock(is_scale ? Block::Kind::kScale : Block::Kind::kBias, kNoTime,
+                  spec.value.data(), static_cast<int>(spec.value.size()));
   slot->sensor = sensor;
   slot->fixed = !spec.estimated();
-  slot->x.assign(spec.value.data(), spec.value.data() + spec.value.size());
   if (spec.estimated() && spec.has_prior) {
     AddFactor(Factor::Kind::kParameterPrior,
               MakeGaussianPrior(spec.value, spec.prior_cov), {slot.get()},
@@ -395,17 +442,13 @@ Block* SlidingWindow::Impl::WalkBlock(int sensor, double t, Block* state) {
   if (it != walk.end() && (*it)->t == t) return it->get();
   Block* pred = it == walk.begin() ? nullptr : (it - 1)->get();
   Block* succ = it == walk.end() ? nullptr : it->get();
-  auto b = std::make_unique<Block>();
-  b->kind = Block::Kind::kWalk;
-  b->t = t;
+  const Block* start = pred != nullptr ? pred : succ;
+  auto b = start != nullptr
+               ? NewBlock(Block::Kind::kWalk, t, start->x.data(), start->size())
+               : NewBlock(Block::Kind::kWalk, t, spec.value.data(),
+                          static_cast<int>(spec.value.size()));
   b->sensor = sensor;
   b->state = state;
-  const Block* start = pred != nullptr ? pred : succ;
-  if (start != nullptr) {
-    b->x = start->x;
-  } else {
-    b->x.assign(spec.value.data(), spec.value.data() + spec.value.size());
-  }
   Block* added = b.get();
   if (pred != nullptr) {
     if (succ != nullptr) {
@@ -583,165 +626,231 @@ Status SlidingWindow::Impl::Push(const Measurement& m) {
   return Status::Ok();
 }
 
-Status SlidingWindow::Impl::Linearize(WindowQr* out, double t_limit,
-                                      double* cost) {
-  *cost = 0.0;
-  for (const auto& f : factors) {
-    if (f->t > t_limit) continue;
-    const int num_blocks = static_cast<int>(f->blocks.size());
-    const int m = f->cost->num_residuals();
-    if (static_cast<int>(jac_buffers.size()) < num_blocks) {
-      jac_buffers.resize(num_blocks);
-    }
-    params.resize(num_blocks);
-    jac_ptrs.assign(num_blocks, nullptr);
-    jac_blocks.clear();
-    jac_const.clear();
-    loss_jacobians.clear();
-    for (int k = 0; k < num_blocks; ++k) {
-      Block* b = f->blocks[k];
-      params[k] = b->x.data();
-      if (b->order < 0) continue;
-      jac_buffers[k].resize(static_cast<size_t>(m) * b->size());
-      jac_ptrs[k] = jac_buffers[k].data();
-      jac_blocks.push_back(b->order);
-      jac_const.push_back(jac_ptrs[k]);
-      loss_jacobians.emplace_back(jac_ptrs[k], b->size());
-    }
-    residual.resize(m);
-    if (!f->cost->Evaluate(params.data(), residual.data(), jac_ptrs.data())) {
-      return Status::Error("a cost could not be evaluated");
-    }
-    for (int k = 0; k < num_blocks; ++k) {
-      if (jac_ptrs[k] == nullptr) continue;
-      for (size_t i = 0; i < jac_buffers[k].size(); ++i) {
-        if (!std::isfinite(jac_buffers[k][i])) {
-          return Status::Error("a Jacobian is not finite at " +
-                               Label(*f->blocks[k]));
-        }
-      }
-    }
-    double c = 0.0;
-    if (f->loss != nullptr) {
-      c = ApplyLoss(*f->loss, m, residual.data(), loss_jacobians);
-    } else {
-      for (int i = 0; i < m; ++i) c += 0.5 * residual[i] * residual[i];
-    }
-    if (!std::isfinite(c)) return Status::Error("a residual is not finite");
-    *cost += c;
-    if (!jac_blocks.empty()) {
-      out->AddRows(static_cast<int>(jac_blocks.size()), jac_blocks.data(),
-                   jac_const.data(), residual.data(), m);
-    }
+void SlidingWindow::Impl::Number(Ordering* o) {
+  o->keys.clear();
+  o->sizes.clear();
+  for (size_t i = 0; i < o->blocks.size(); ++i) {
+    Block* b = o->blocks[i];
+    b->order = static_cast<int>(i);
+    o->keys.push_back(b->id);
+    o->sizes.push_back(b->size());
   }
-  return Status::Ok();
 }
 
-Status SlidingWindow::Impl::EvaluateCost(double* cost) {
-  *cost = 0.0;
-  for (const auto& f : factors) {
-    const int m = f->cost->num_residuals();
-    params.resize(f->blocks.size());
-    for (size_t k = 0; k < f->blocks.size(); ++k) {
-      params[k] = f->blocks[k]->x.data();
+// dx = x - x_ref (or x_ref - x with sign -1), angles wrapped.
+void SlidingWindow::Impl::Offset(const Block& b, double sign,
+                                 std::vector<double>* d) const {
+  d->resize(b.size());
+  for (int i = 0; i < b.size(); ++i) {
+    double v = sign * (b.x[i] - b.x_ref[i]);
+    if (b.kind == Block::Kind::kState && state_angles[i]) v = WrapAngle(v);
+    (*d)[i] = v;
+  }
+}
+
+Status SlidingWindow::Impl::LinearizeFactor(Factor* f) {
+  Linearization& lin = f->lin;
+  const int num_blocks = static_cast<int>(f->blocks.size());
+  const int m = f->cost->num_residuals();
+  lin.free.clear();
+  params.resize(num_blocks);
+  jac_ptrs.assign(num_blocks, nullptr);
+  for (int k = 0; k < num_blocks; ++k) {
+    params[k] = f->blocks[k]->x.data();
+    if (!f->blocks[k]->fixed) lin.free.push_back(k);
+  }
+  lin.J.resize(lin.free.size());
+  for (size_t i = 0; i < lin.free.size(); ++i) {
+    const int k = lin.free[i];
+    lin.J[i].resize(static_cast<size_t>(m) * f->blocks[k]->size());
+    jac_ptrs[k] = lin.J[i].data();
+  }
+  residual.resize(m);
+  auto fault = [&](const char* what) {
+    return Status::Error(std::string(what) + " at " + Label(*f->blocks.back()));
+  };
+  if (!f->cost->Evaluate(params.data(), residual.data(), jac_ptrs.data())) {
+    return fault("a cost could not be evaluated");
+  }
+  for (int i = 0; i < m; ++i) {
+    if (!std::isfinite(residual[i])) return fault("a residual is not finite");
+  }
+  for (const auto& j : lin.J) {
+    for (double v : j) {
+      if (!std::isfinite(v)) return fault("a Jacobian is not finite");
     }
-    residual.resize(m);
-    if (!f->cost->Evaluate(params.data(), residual.data(), nullptr)) {
-      *cost = std::numeric_limits<double>::infinity();
-      return Status::Ok();
+  }
+  // rhs = r + sum_k J_k (x_ref_k - x_k).
+  auto to_rhs = [&](const std::vector<std::vector<double>>& J,
+                    std::vector<double>* rhs) {
+    rhs->assign(residual.begin(), residual.end());
+    for (size_t i = 0; i < lin.free.size(); ++i) {
+      const Block& b = *f->blocks[lin.free[i]];
+      Offset(b, -1.0, &dx_block);
+      const int s = b.size();
+      for (int row = 0; row < m; ++row) {
+        double v = 0.0;
+        for (int c = 0; c < s; ++c) v += J[i][row * s + c] * dx_block[c];
+        (*rhs)[row] += v;
+      }
     }
+  };
+  if (f->loss != nullptr) {
+    lin.raw_J = lin.J;
+    to_rhs(lin.raw_J, &lin.raw_rhs);
     double s = 0.0;
     for (int i = 0; i < m; ++i) s += residual[i] * residual[i];
-    if (f->loss != nullptr) {
-      double rho[3];
-      f->loss->Evaluate(s, rho);
-      s = rho[0];
+    double rho[3];
+    f->loss->Evaluate(s, rho);
+    lin.sqrt_rho1 = std::sqrt(rho[1]);
+    loss_jacobians.clear();
+    for (size_t i = 0; i < lin.free.size(); ++i) {
+      loss_jacobians.emplace_back(lin.J[i].data(),
+                                  f->blocks[lin.free[i]]->size());
     }
-    *cost += 0.5 * s;
+    ApplyLoss(*f->loss, m, residual.data(), loss_jacobians);
   }
-  if (!std::isfinite(*cost)) *cost = std::numeric_limits<double>::infinity();
+  to_rhs(lin.J, &lin.rhs);
+  lin.valid = true;
+  for (Block* b : f->blocks) b->dirty = true;
+  ++counters.relinearizations;
   return Status::Ok();
 }
 
-void SlidingWindow::Impl::Apply(const Eigen::VectorXd& dx, double scale) {
-  for (Block* b : order) {
-    const int o = qr.offset(b->order);
-    for (int i = 0; i < b->size(); ++i) b->x[i] += scale * dx[o + i];
-    if (b->kind == Block::Kind::kState) {
-      for (int i = 0; i < n; ++i) {
-        if (state_angles[i]) b->x[i] = WrapAngle(b->x[i]);
-      }
+Status SlidingWindow::Impl::IsStale(Factor* f, bool* stale) {
+  *stale = !f->lin.valid;
+  if (*stale || f->linear() || f->lin.free.empty()) return Status::Ok();
+  const Linearization& lin = f->lin;
+  const int m = f->cost->num_residuals();
+  params.resize(f->blocks.size());
+  for (size_t k = 0; k < f->blocks.size(); ++k) {
+    params[k] = f->blocks[k]->x.data();
+  }
+  residual.resize(m);
+  if (!f->cost->Evaluate(params.data(), residual.data(), nullptr)) {
+    return Status::Error("a cost could not be evaluated at " +
+                         Label(*f->blocks.back()));
+  }
+  // What the linearisation predicts here: rhs + sum_k J_k dx_k.
+  const bool robust = f->loss != nullptr;
+  const auto& J = robust ? lin.raw_J : lin.J;
+  predicted.assign(robust ? lin.raw_rhs.begin() : lin.rhs.begin(),
+                   robust ? lin.raw_rhs.end() : lin.rhs.end());
+  for (size_t i = 0; i < lin.free.size(); ++i) {
+    const Block& b = *f->blocks[lin.free[i]];
+    Offset(b, 1.0, &dx_block);
+    const int s = b.size();
+    for (int row = 0; row < m; ++row) {
+      for (int c = 0; c < s; ++c)
+        predicted[row] += J[i][row * s + c] * dx_block[c];
+    }
+  }
+  double err = 0.0, sq = 0.0;
+  for (int i = 0; i < m; ++i) {
+    if (!std::isfinite(residual[i])) {
+      return Status::Error("a residual is not finite at " +
+                           Label(*f->blocks.back()));
+    }
+    err += (residual[i] - predicted[i]) * (residual[i] - predicted[i]);
+    sq += residual[i] * residual[i];
+  }
+  const double tol = options.linearization_tolerance;
+  *stale = err > tol * tol;
+  if (robust && !*stale) {
+    // The loss's weight has moved: the corrected rows scale differently.
+    double rho[3];
+    f->loss->Evaluate(sq, rho);
+    *stale = std::abs(std::sqrt(rho[1]) - lin.sqrt_rho1) * std::sqrt(sq) > tol;
+  }
+  return Status::Ok();
+}
+
+void SlidingWindow::Impl::AddRowsOf(const Factor& f, WindowQr* out) {
+  const Linearization& lin = f.lin;
+  jac_blocks.clear();
+  jac_const.clear();
+  for (size_t i = 0; i < lin.free.size(); ++i) {
+    jac_blocks.push_back(f.blocks[lin.free[i]]->order);
+    jac_const.push_back(lin.J[i].data());
+  }
+  out->AddRows(static_cast<int>(jac_blocks.size()), jac_blocks.data(),
+               jac_const.data(), lin.rhs.data(), f.cost->num_residuals());
+}
+
+Status SlidingWindow::Impl::Factorize(WindowQr* out, const Ordering& o,
+                                      int dropped, int first_dirty,
+                                      int num_marginalized, double t_limit) {
+  const int keep =
+      out->Begin(o.keys, o.sizes, dropped, first_dirty, num_marginalized);
+  for (const auto& f : factors) {
+    if (f->t > t_limit || f->lin.free.empty()) continue;
+    int first = std::numeric_limits<int>::max();
+    for (int k : f->lin.free) first = std::min(first, f->blocks[k]->order);
+    if (first >= keep) AddRowsOf(*f, out);
+  }
+  int bad = 0, component = 0;
+  if (!out->Factorize(&bad, &component)) {
+    return Status::Error(Label(*o.blocks[bad]) +
+                         " is not determined by the data and priors "
+                         "(component " +
+                         std::to_string(component + 1) + ")");
+  }
+  return Status::Ok();
+}
+
+void SlidingWindow::Impl::SetFromStep(const WindowQr& from, const Ordering& o,
+                                      const Eigen::VectorXd& dx) {
+  for (Block* b : o.blocks) {
+    const int off = from.offset(b->order);
+    for (int i = 0; i < b->size(); ++i) {
+      double v = b->x_ref[i] + dx[off + i];
+      if (b->kind == Block::Kind::kState && state_angles[i]) v = WrapAngle(v);
+      b->x[i] = v;
     }
   }
 }
 
-Status SlidingWindow::Impl::Undetermined(int bad_block, int component) const {
-  const std::string label = bad_block < static_cast<int>(order.size())
-                                ? Label(*order[bad_block])
-                                : "a block";
-  return Status::Error(label +
-                       " is not determined by the data and priors "
-                       "(component " +
-                       std::to_string(component + 1) + ")");
-}
-
-Status SlidingWindow::Impl::SolveSquareRoot(Eigen::VectorXd* applied) {
-  const double inf = std::numeric_limits<double>::infinity();
+Status SlidingWindow::Impl::Solve() {
+  for (auto& f : factors) {
+    if (!f->lin.valid) FGS_RETURN_IF_ERROR(LinearizeFactor(f.get()));
+  }
+  int dropped = qr_dropped;
+  qr_dropped = -1;
   Eigen::VectorXd dx;
-  for (int it = 0; it < options.max_iterations; ++it) {
+  for (int it = 0;; ++it) {
+    int first_dirty = static_cast<int>(main.blocks.size());
+    for (int i = static_cast<int>(main.blocks.size()) - 1; i >= 0; --i) {
+      if (main.blocks[i]->dirty) first_dirty = i;
+      main.blocks[i]->dirty = false;
+    }
     ++counters.iterations;
-    qr.Reset(sizes, num_leaving);
-    double cost0 = 0.0;
-    FGS_RETURN_IF_ERROR(Linearize(&qr, inf, &cost0));
-    int bad = 0, component = 0;
-    if (!qr.Factorize(&bad, &component)) return Undetermined(bad, component);
+    FGS_RETURN_IF_ERROR(Factorize(&qr, main, dropped, first_dirty, num_leaving,
+                                  std::numeric_limits<double>::infinity()));
+    dropped = 0;
     qr.Step(&dx);
     if (!dx.allFinite()) return Status::Error("the step is not finite");
-    const double predicted = qr.PredictedDecrease();
-    backup.clear();
-    for (Block* b : order)
-      backup.insert(backup.end(), b->x.begin(), b->x.end());
-    auto restore = [&]() {
-      size_t k = 0;
-      for (Block* b : order) {
-        std::copy(backup.begin() + k, backup.begin() + k + b->size(),
-                  b->x.begin());
-        k += b->size();
+    SetFromStep(qr, main, dx);
+    // Relinearise what the step has made inaccurate, and solve again.
+    int stale_count = 0;
+    for (auto& f : factors) {
+      bool stale = false;
+      FGS_RETURN_IF_ERROR(IsStale(f.get(), &stale));
+      if (stale) {
+        FGS_RETURN_IF_ERROR(LinearizeFactor(f.get()));
+        ++stale_count;
       }
-    };
-    Apply(dx, 1.0);
-    *applied = dx;
-    if (predicted <= 1e-12 * (1.0 + cost0)) return Status::Ok();
-    double cost1 = 0.0;
-    FGS_RETURN_IF_ERROR(EvaluateCost(&cost1));
-    if (std::abs((cost0 - cost1) - predicted) <= options.model_tolerance) {
-      return Status::Ok();
     }
-    if (!(cost1 < cost0)) {
-      // The full step went uphill: halve it until it does not.
-      double scale = 1.0;
-      bool better = false;
-      for (int h = 0; h < 12 && !better; ++h) {
-        scale *= 0.5;
-        restore();
-        Apply(dx, scale);
-        double c = 0.0;
-        FGS_RETURN_IF_ERROR(EvaluateCost(&c));
-        better = c < cost0;
-      }
-      if (!better) {
-        restore();
-        applied->setZero(dx.size());
-        return Status::Ok();  // no descent: the point is a minimum here
-      }
-      *applied = scale * dx;
+    if (stale_count == 0) break;
+    if (it + 1 >= options.max_iterations) {
+      ++counters.unconverged_steps;
+      break;
     }
   }
-  ++counters.unconverged_steps;
   return Status::Ok();
 }
 
 Status SlidingWindow::Impl::SolveCeres() {
+  qr_dropped = -1;
   ceres::Problem::Options po;
   po.cost_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
   po.loss_function_ownership = ceres::DO_NOT_TAKE_OWNERSHIP;
@@ -775,18 +884,20 @@ Status SlidingWindow::Impl::SolveCeres() {
   if (summary.termination_type != ceres::CONVERGENCE) {
     ++counters.unconverged_steps;
   }
-  for (Block* b : order) {
+  for (Block* b : main.blocks) {
     if (b->kind != Block::Kind::kState) continue;
     for (int i = 0; i < n; ++i) {
       if (state_angles[i]) b->x[i] = WrapAngle(b->x[i]);
     }
   }
-  // The factorisation at the solution, for covariances and marginalisation.
-  double cost = 0.0;
-  FGS_RETURN_IF_ERROR(
-      Linearize(&qr, std::numeric_limits<double>::infinity(), &cost));
-  int bad = 0, component = 0;
-  if (!qr.Factorize(&bad, &component)) return Undetermined(bad, component);
+  // Every factor at the solution, for covariances and marginalisation.
+  for (auto& f : factors) FGS_RETURN_IF_ERROR(LinearizeFactor(f.get()));
+  for (Block* b : main.blocks) b->dirty = false;
+  FGS_RETURN_IF_ERROR(Factorize(&qr, main, -1, 0, num_leaving,
+                                std::numeric_limits<double>::infinity()));
+  Eigen::VectorXd dx;
+  qr.Step(&dx);
+  SetFromStep(qr, main, dx);
   return Status::Ok();
 }
 
@@ -807,79 +918,85 @@ Status SlidingWindow::Impl::FilteredAt(Block* state, WindowEstimate* estimate) {
   // block they touch (a marginal prior may reach a later block; it then
   // enters through the prior alone, which is its marginal).
   const double t = state->t;
-  std::vector<Block*> blocks;
+  Ordering sub;
   for (const auto& f : factors) {
     if (f->t > t) continue;
     for (Block* b : f->blocks) {
-      if (!b->fixed) blocks.push_back(b);
+      if (!b->fixed) sub.blocks.push_back(b);
     }
   }
-  std::sort(blocks.begin(), blocks.end());
-  blocks.erase(std::unique(blocks.begin(), blocks.end()), blocks.end());
-  std::stable_sort(blocks.begin(), blocks.end(),
+  std::sort(sub.blocks.begin(), sub.blocks.end());
+  sub.blocks.erase(std::unique(sub.blocks.begin(), sub.blocks.end()),
+                   sub.blocks.end());
+  std::stable_sort(sub.blocks.begin(), sub.blocks.end(),
                    [](const Block* a, const Block* b) {
                      const bool ca = a->t == kNoTime, cb = b->t == kNoTime;
                      if (ca != cb) return cb;  // constants last
                      return TimeOrder(a, b);
                    });
-  // Save the main factorisation's order, and number the subset.
+  // Number the subset; the main factorisation's numbers come back after.
   std::vector<int> saved;
-  for (Block* b : order) saved.push_back(b->order);
-  for (Block* b : order) b->order = -1;
-  std::vector<int> sub_sizes;
-  for (size_t i = 0; i < blocks.size(); ++i) {
-    blocks[i]->order = static_cast<int>(i);
-    sub_sizes.push_back(blocks[i]->size());
-  }
-  sub_qr.Reset(sub_sizes);
-  double cost = 0.0;
-  Status status = Linearize(&sub_qr, t, &cost);
-  int bad = 0, component = 0;
-  if (status.ok() && !sub_qr.Factorize(&bad, &component)) {
-    status = Status::Error(
-        Label(*blocks[bad]) +
-        " is not determined by the rows up to t=" + FormatDouble(t));
-  }
+  for (Block* b : main.blocks) saved.push_back(b->order);
+  for (Block* b : main.blocks) b->order = -1;
+  Number(&sub);
+  Status status = Factorize(&sub_qr, sub, -1, 0, 0, t);
   if (status.ok()) {
     Eigen::VectorXd dx;
     sub_qr.Step(&dx);
     *estimate = EstimateOf(*state, sub_qr.MarginalCovariance(state->order));
-    estimate->x += dx.segment(sub_qr.offset(state->order), n);
+    const int off = sub_qr.offset(state->order);
     for (int i = 0; i < n; ++i) {
-      if (state_angles[i]) estimate->x[i] = WrapAngle(estimate->x[i]);
+      double v = state->x_ref[i] + dx[off + i];
+      if (state_angles[i]) v = WrapAngle(v);
+      estimate->x[i] = v;
     }
   }
-  for (Block* b : blocks) b->order = -1;
-  for (size_t i = 0; i < order.size(); ++i) order[i]->order = saved[i];
+  for (Block* b : sub.blocks) b->order = -1;
+  for (size_t i = 0; i < main.blocks.size(); ++i) {
+    main.blocks[i]->order = saved[i];
+  }
   return status;
 }
 
-void SlidingWindow::Impl::Marginalize(const std::vector<Block*>& leaving,
-                                      const Eigen::VectorXd& applied) {
-  // The prior the leaving blocks leave on the rest, moved from the
-  // linearisation point to the current values x:  r0 = r + J dx_applied,
-  // so that r0 + J (x' - x) = r + J (x' - x_lin).
+void SlidingWindow::Impl::Marginalize(const std::vector<Block*>& leaving) {
+  // The prior the leaving blocks leave on the rest, in the window's
+  // coordinates dx = x - x_ref: r + J (x - x_ref).
   std::vector<int> carried;
   Eigen::MatrixXd J;
   Eigen::VectorXd r;
-  if (qr.CarriedRows(&carried, &J, &r)) {
+  bool exact_copy = false;
+  if (qr.CarriedRows(&carried, &J, &r, &exact_copy)) {
     std::vector<LinearFactor::Block> lblocks;
-    std::vector<Block*> blocks;
+    auto f = std::make_unique<Factor>();
+    f->kind = Factor::Kind::kMarginal;
+    f->t = kNoTime;
     int col = 0;
-    for (int c : carried) {
-      Block* b = order[c];
+    const int m = static_cast<int>(r.size());
+    for (size_t c = 0; c < carried.size(); ++c) {
+      Block* b = main.blocks[carried[c]];
       const int s = b->size();
       LinearFactor::Block lb;
       lb.jacobian = J.middleCols(col, s);
-      lb.x0 = Eigen::Map<const Eigen::VectorXd>(b->x.data(), s);
+      lb.x0 = Eigen::Map<const Eigen::VectorXd>(b->x_ref.data(), s);
       if (b->kind == Block::Kind::kState) lb.is_angle = state_angles;
-      r.noalias() += lb.jacobian * applied.segment(qr.offset(c), s);
+      // Its rows are exactly the carried ones.
+      f->lin.free.push_back(static_cast<int>(c));
+      std::vector<double> rows(static_cast<size_t>(m) * s);
+      for (int i = 0; i < m; ++i) {
+        for (int k = 0; k < s; ++k) rows[i * s + k] = lb.jacobian(i, k);
+      }
+      f->lin.J.push_back(std::move(rows));
       lblocks.push_back(std::move(lb));
-      blocks.push_back(b);
+      f->blocks.push_back(b);
+      // The eliminations that read the carried rows are kept for the next
+      // step only if these rows are those very rows.
+      if (!exact_copy) b->dirty = true;
       col += s;
     }
-    AddFactor(Factor::Kind::kMarginal, new LinearFactor(std::move(lblocks), r),
-              std::move(blocks), kNoTime);
+    f->lin.rhs.assign(r.data(), r.data() + m);
+    f->lin.valid = true;
+    f->cost = std::make_unique<LinearFactor>(std::move(lblocks), r);
+    factors.push_back(std::move(f));
   }
   auto is_leaving = [&](const Block* b) {
     return std::find(leaving.begin(), leaving.end(), b) != leaving.end();
@@ -949,42 +1066,33 @@ Status SlidingWindow::Impl::Process() {
   std::sort(leaving.begin(), leaving.end(), TimeOrder);
   // The elimination order: the leaving blocks, the rest by time, then the
   // constant biases and scales.
-  order = leaving;
+  main.blocks = leaving;
   std::vector<Block*> rest;
+  auto is_leaving = [&](const Block* b) {
+    return std::find(leaving.begin(), leaving.end(), b) != leaving.end();
+  };
   for (auto& s : states) {
-    if (std::find(leaving.begin(), leaving.end(), s.get()) == leaving.end()) {
-      rest.push_back(s.get());
-    }
+    if (!is_leaving(s.get())) rest.push_back(s.get());
   }
   for (SensorState& ss : sensors) {
     for (auto& w : ss.walk) {
-      if (std::find(leaving.begin(), leaving.end(), w.get()) == leaving.end()) {
-        rest.push_back(w.get());
-      }
+      if (!is_leaving(w.get())) rest.push_back(w.get());
     }
   }
   std::sort(rest.begin(), rest.end(), TimeOrder);
-  order.insert(order.end(), rest.begin(), rest.end());
+  main.blocks.insert(main.blocks.end(), rest.begin(), rest.end());
   for (SensorState& ss : sensors) {
     for (Block* c : {ss.bias.get(), ss.scale.get()}) {
-      if (c == nullptr) continue;
-      c->order = -1;
-      if (!c->fixed) order.push_back(c);
+      if (c != nullptr && !c->fixed) main.blocks.push_back(c);
     }
   }
-  sizes.clear();
-  for (size_t i = 0; i < order.size(); ++i) {
-    order[i]->order = static_cast<int>(i);
-    sizes.push_back(order[i]->size());
-  }
+  Number(&main);
   num_leaving = static_cast<int>(leaving.size());
-  qr.Reset(sizes, num_leaving);
 
-  Eigen::VectorXd applied = Eigen::VectorXd::Zero(qr.dim());
   if (options.solver == WindowOptions::Solver::kCeres) {
     FGS_RETURN_IF_ERROR(SolveCeres());
   } else {
-    FGS_RETURN_IF_ERROR(SolveSquareRoot(&applied));
+    FGS_RETURN_IF_ERROR(Solve());
   }
 
   // The newest state's filtered estimate, and those of states completed
@@ -1009,11 +1117,12 @@ Status SlidingWindow::Impl::Process() {
         EstimateOf(*states[i], qr.MarginalCovariance(states[i]->order)));
   }
 
-  if (!leaving.empty()) Marginalize(leaving, applied);
+  if (!leaving.empty()) Marginalize(leaving);
+  qr_dropped = num_leaving;
   first_main = 0;
   while (states[first_main]->t < window_start) ++first_main;
-  for (Block* b : order) b->order = -1;
-  order.clear();
+  for (Block* b : main.blocks) b->order = -1;
+  main.blocks.clear();
   ++counters.steps;
   dirty = false;
   latency.Add(push_seconds + SecondsSince(start));
@@ -1024,45 +1133,42 @@ Status SlidingWindow::Impl::Process() {
 Status SlidingWindow::Impl::WindowEstimates(
     std::vector<WindowEstimate>* estimates) {
   estimates->clear();
-  order.clear();
-  for (auto& s : states) order.push_back(s.get());
+  Ordering all;
+  for (auto& s : states) all.blocks.push_back(s.get());
   for (SensorState& ss : sensors) {
-    for (auto& w : ss.walk) order.push_back(w.get());
+    for (auto& w : ss.walk) all.blocks.push_back(w.get());
   }
-  std::sort(order.begin(), order.end(), TimeOrder);
+  std::sort(all.blocks.begin(), all.blocks.end(), TimeOrder);
   for (SensorState& ss : sensors) {
     for (Block* c : {ss.bias.get(), ss.scale.get()}) {
-      if (c != nullptr && !c->fixed) order.push_back(c);
+      if (c != nullptr && !c->fixed) all.blocks.push_back(c);
     }
   }
-  sizes.clear();
-  for (size_t i = 0; i < order.size(); ++i) {
-    order[i]->order = static_cast<int>(i);
-    sizes.push_back(order[i]->size());
+  Number(&all);
+  Status status = Status::Ok();
+  for (auto& f : factors) {
+    if (!f->lin.valid && status.ok()) status = LinearizeFactor(f.get());
   }
-  qr.Reset(sizes);
-  double cost = 0.0;
-  Status status =
-      Linearize(&qr, std::numeric_limits<double>::infinity(), &cost);
-  int bad = 0, component = 0;
-  if (status.ok() && !qr.Factorize(&bad, &component)) {
-    status = Undetermined(bad, component);
+  if (status.ok()) {
+    status = Factorize(&final_qr, all, -1, 0, 0,
+                       std::numeric_limits<double>::infinity());
   }
   if (status.ok()) {
     Eigen::VectorXd dx;
-    qr.Step(&dx);
+    final_qr.Step(&dx);
     for (size_t i = first_main; i < states.size(); ++i) {
       const Block& s = *states[i];
-      WindowEstimate e = EstimateOf(s, qr.MarginalCovariance(s.order));
-      e.x += dx.segment(qr.offset(s.order), n);
+      WindowEstimate e = EstimateOf(s, final_qr.MarginalCovariance(s.order));
+      const int off = final_qr.offset(s.order);
       for (int c = 0; c < n; ++c) {
-        if (state_angles[c]) e.x[c] = WrapAngle(e.x[c]);
+        double v = s.x_ref[c] + dx[off + c];
+        if (state_angles[c]) v = WrapAngle(v);
+        e.x[c] = v;
       }
       estimates->push_back(std::move(e));
     }
   }
-  for (Block* b : order) b->order = -1;
-  order.clear();
+  for (Block* b : all.blocks) b->order = -1;
   return status;
 }
 

@@ -18,11 +18,14 @@
 // the window: a state at the prior's time and at every distinct row time,
 // motion factors between consecutive states, the Ceres measurement costs,
 // random-walk bias states at their sensor's row times, constant biases and
-// scales for the whole run. Each Process() linearises every factor of the
-// window at the current estimate (the previous solution, and a motion-model
-// prediction for new states), and takes Gauss-Newton steps on the window's
-// square-root information form (solver/window_qr.h) until the step's actual
-// cost change matches the linear model's.
+// scales for the whole run. Each Process() solves the window on its
+// square-root information form (solver/window_qr.h). Factors are linearised
+// once, when they arrive (new states start at the motion model's
+// prediction), and relinearised only when their linearisation has become
+// inaccurate at the current estimate; then the Gauss-Newton step is
+// repeated. The factorisation of the blocks before the first changed one is
+// kept from the previous step, so a step costs the newest few blocks'
+// elimination and an O(window) back-substitution.
 //
 // Marginalisation. The states that leave are eliminated first in that same
 // factorisation; the rows they carry to the rest are the Schur complement of
@@ -68,13 +71,13 @@ struct WindowOptions {
     kCeres,       // ceres::Solve on a problem rebuilt every step (reference)
   };
   Solver solver = Solver::kSquareRoot;
-  // Gauss-Newton iterations per step at most.
+  // Gauss-Newton iterations (factorisations) per step at most.
   int max_iterations = 5;
-  // A step is final when the cost it reaches differs from the linearised
-  // model's prediction by at most this much (cost = chi-square / 2): the
-  // next step would then move the estimate by about sqrt(2 tol) standard
-  // deviations at most. Linear problems stop after one step.
-  double model_tolerance = 1e-4;
+  // A factor is relinearised when its linearisation no longer predicts its
+  // whitened residual at the current estimate to within this (in standard
+  // deviations of the residual); a step ends when none needs it. Linear
+  // factors never do, so a linear problem takes one factorisation per step.
+  double linearization_tolerance = 1e-3;
   // The log's name in messages ("log.csv:12: ...").
   std::string source = "log";
   // Log a warning for each dropped row (the first 100; then count only).
@@ -96,7 +99,8 @@ struct WindowCounters {
   int64_t rows_dropped = 0;       // older than the window: dropped
   int64_t rows_gated = 0;         // rejected by their sensor's gate (hook)
   int64_t steps = 0;              // Process() calls that solved
-  int64_t iterations = 0;         // linearisations of the window
+  int64_t iterations = 0;         // factorisations of the window
+  int64_t relinearizations = 0;   // factors relinearised
   int64_t unconverged_steps = 0;  // stopped at max_iterations
   int64_t states_marginalized = 0;
 };

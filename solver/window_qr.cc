@@ -46,20 +46,64 @@ void HouseholderInPlace(double* a, int rows, int cols, int reduce) {
   }
 }
 
-void WindowQr::Reset(const std::vector<int>& block_sizes,
-                     int num_marginalized) {
-  sizes_ = block_sizes;
+int WindowQr::Begin(const std::vector<uint64_t>& keys,
+                    const std::vector<int>& sizes, int dropped, int first_dirty,
+                    int num_marginalized) {
+  old_keys_.swap(keys_);
+  keys_ = keys;
+  const int n = static_cast<int>(keys.size());
+  const int old_n = static_cast<int>(old_keys_.size());
+  int keep = 0;
+  if (valid_ && dropped >= 0 && dropped <= old_n) {
+    const int limit = std::min({first_dirty, n, old_n - dropped});
+    while (keep < limit && keys[keep] == old_keys_[dropped + keep]) ++keep;
+  }
+  valid_ = false;
+  for (int j = 0; j < keep && dropped > 0; ++j) {
+    std::swap(elim_[j], elim_[j + dropped]);
+  }
+  // Renumber the blocks the kept eliminations refer to (their own and later
+  // ones) in the new order.
+  std::vector<std::pair<uint64_t, int>> index(n);
+  for (int i = 0; i < n; ++i) index[i] = {keys[i], i};
+  std::sort(index.begin(), index.end());
+  auto renumber = [&](std::vector<int>* blocks) {
+    for (int& b : *blocks) {
+      const uint64_t key = old_keys_[b];
+      auto it =
+          std::lower_bound(index.begin(), index.end(), std::make_pair(key, -1));
+      if (it == index.end() || it->first != key) return false;
+      b = it->second;
+    }
+    return std::is_sorted(blocks->begin(), blocks->end());
+  };
+  for (int j = 0; j < keep; ++j) {
+    Elimination& e = elim_[j];
+    if (!renumber(&e.r_row.blocks) || e.r_row.blocks.front() != j ||
+        (e.carried.rows > 0 && !renumber(&e.carried.blocks))) {
+      keep = j;
+      break;
+    }
+  }
+  sizes_ = sizes;
   offsets_.assign(sizes_.size() + 1, 0);
   for (size_t i = 0; i < sizes_.size(); ++i) {
     offsets_[i + 1] = offsets_[i] + sizes_[i];
   }
   num_marginalized_ = num_marginalized;
+  if (static_cast<int>(elim_.size()) < n) elim_.resize(n);
   num_groups_ = 0;
-  if (pending_.size() < sizes_.size()) pending_.resize(sizes_.size());
+  if (static_cast<int>(pending_.size()) < n) pending_.resize(n);
   for (auto& p : pending_) p.clear();
-  if (r_rows_.size() < sizes_.size()) r_rows_.resize(sizes_.size());
-  num_carried_ = 0;
-  predicted_decrease_ = 0.0;
+  // The groups the kept eliminations carried past the kept part.
+  for (int j = 0; j < keep; ++j) {
+    const Group& c = elim_[j].carried;
+    if (c.rows > 0 && c.blocks.front() >= keep) {
+      pending_[c.blocks.front()].push_back(&c);
+    }
+  }
+  start_ = keep;
+  return keep;
 }
 
 WindowQr::Group* WindowQr::NewGroup() {
@@ -68,17 +112,7 @@ WindowQr::Group* WindowQr::NewGroup() {
   g->blocks.clear();
   g->col.clear();
   g->rows = 0;
-  g->carried = false;
   return g;
-}
-
-void WindowQr::CopyGroup(const Group& from, Group* to) const {
-  to->blocks = from.blocks;
-  to->col = from.col;
-  to->rows = from.rows;
-  to->carried = from.carried;
-  to->a.assign(from.a.begin(), from.a.begin() + static_cast<size_t>(from.rows) *
-                                                    (from.width() + 1));
 }
 
 void WindowQr::AddRows(int num_blocks, const int* blocks,
@@ -101,7 +135,6 @@ void WindowQr::AddRows(int num_blocks, const int* blocks,
     idx[p] = k;
   }
   Group* g = NewGroup();
-  const int index = num_groups_ - 1;
   int width = 0;
   g->col.push_back(0);
   for (int p = 0; p < num_blocks; ++p) {
@@ -123,26 +156,25 @@ void WindowQr::AddRows(int num_blocks, const int* blocks,
   }
   double* out = &g->a[static_cast<size_t>(width) * m];
   for (int i = 0; i < m; ++i) out[i] = r[i];
-  pending_[g->blocks.front()].push_back(index);
+  pending_[g->blocks.front()].push_back(g);
 }
 
 bool WindowQr::Factorize(int* bad_block, int* bad_component) {
-  predicted_decrease_ = 0.0;
-  num_carried_ = 0;
   const int n = num_blocks();
-  for (int j = 0; j < n; ++j) {
+  for (int j = start_; j < n; ++j) {
     const int sj = sizes_[j];
-    const std::vector<int>& groups = pending_[j];
+    const std::vector<const Group*>& groups = pending_[j];
+    Elimination& e = elim_[j];
+    e.carried.rows = 0;
     *bad_block = j;
     *bad_component = 0;
     if (groups.empty()) return false;
     // The blocks these rows touch, and their columns in the stack.
     cols_.clear();
     int rows = 0;
-    for (int gi : groups) {
-      const Group& g = pool_[gi];
-      cols_.insert(cols_.end(), g.blocks.begin(), g.blocks.end());
-      rows += g.rows;
+    for (const Group* g : groups) {
+      cols_.insert(cols_.end(), g->blocks.begin(), g->blocks.end());
+      rows += g->rows;
     }
     std::sort(cols_.begin(), cols_.end());
     cols_.erase(std::unique(cols_.begin(), cols_.end()), cols_.end());
@@ -157,22 +189,22 @@ bool WindowQr::Factorize(int* bad_block, int* bad_component) {
     }
     stack_.assign(static_cast<size_t>(rows) * (width + 1), 0.0);
     int row0 = 0;
-    for (int gi : groups) {
-      const Group& g = pool_[gi];
-      for (size_t k = 0; k < g.blocks.size(); ++k) {
-        const int c = IndexOf(cols_, g.blocks[k]);
-        const int s = sizes_[g.blocks[k]];
+    for (const Group* g : groups) {
+      for (size_t k = 0; k < g->blocks.size(); ++k) {
+        const int c = IndexOf(cols_, g->blocks[k]);
+        const int s = sizes_[g->blocks[k]];
         for (int q = 0; q < s; ++q) {
-          const double* in = &g.a[static_cast<size_t>(g.col[k] + q) * g.rows];
+          const double* in =
+              &g->a[static_cast<size_t>(g->col[k] + q) * g->rows];
           double* out =
               &stack_[static_cast<size_t>(col_offset_[c] + q) * rows + row0];
-          std::copy(in, in + g.rows, out);
+          std::copy(in, in + g->rows, out);
         }
       }
-      const double* in = &g.a[static_cast<size_t>(g.width()) * g.rows];
-      std::copy(in, in + g.rows,
+      const double* in = &g->a[static_cast<size_t>(g->width()) * g->rows];
+      std::copy(in, in + g->rows,
                 &stack_[static_cast<size_t>(width) * rows + row0]);
-      row0 += g.rows;
+      row0 += g->rows;
     }
     norms_.assign(sj, 0.0);
     for (int q = 0; q < sj; ++q) {
@@ -190,59 +222,53 @@ bool WindowQr::Factorize(int* bad_block, int* bad_component) {
       }
     }
     // Block row j of R, and z_j.
-    Group& out = r_rows_[j];
+    Group& out = e.r_row;
     out.blocks = cols_;
     out.col = col_offset_;
     out.rows = sj;
-    out.carried = false;
     out.a.resize(static_cast<size_t>(sj) * (width + 1));
     for (int q = 0; q <= width; ++q) {
       const double* in = &stack_[static_cast<size_t>(q) * rows];
       std::copy(in, in + sj, &out.a[static_cast<size_t>(q) * sj]);
     }
+    e.decrease = 0.0;
     for (int i = 0; i < sj; ++i) {
       const double z = out.a[static_cast<size_t>(width) * sj + i];
-      predicted_decrease_ += 0.5 * z * z;
+      e.decrease += 0.5 * z * z;
     }
     // What remains touches only the later blocks.
     const int keep = std::min(rows, width) - sj;
     if (cols_.size() > 1 && keep > 0) {
-      Group* g = NewGroup();
-      const int index = num_groups_ - 1;
-      g->blocks.assign(cols_.begin() + 1, cols_.end());
+      Group& g = e.carried;
+      g.blocks.assign(cols_.begin() + 1, cols_.end());
+      g.col.clear();
       for (size_t c = 1; c < col_offset_.size(); ++c) {
-        g->col.push_back(col_offset_[c] - sj);
+        g.col.push_back(col_offset_[c] - sj);
       }
-      g->rows = keep;
-      g->carried = true;
-      g->a.resize(static_cast<size_t>(keep) * (width - sj + 1));
+      g.rows = keep;
+      g.a.resize(static_cast<size_t>(keep) * (width - sj + 1));
       for (int q = sj; q <= width; ++q) {
         const double* in = &stack_[static_cast<size_t>(q) * rows + sj];
-        std::copy(in, in + keep, &g->a[static_cast<size_t>(q - sj) * keep]);
+        std::copy(in, in + keep, &g.a[static_cast<size_t>(q - sj) * keep]);
       }
-      pending_[g->blocks.front()].push_back(index);
-    }
-    if (j == num_marginalized_ - 1) {
-      // The prior on the rest: the carried rows not yet consumed.
-      for (int b = num_marginalized_; b < n; ++b) {
-        for (int gi : pending_[b]) {
-          if (!pool_[gi].carried) continue;
-          if (num_carried_ == static_cast<int>(carried_.size())) {
-            carried_.emplace_back();
-          }
-          CopyGroup(pool_[gi], &carried_[num_carried_++]);
-        }
-      }
+      pending_[g.blocks.front()].push_back(&g);
     }
   }
+  valid_ = true;
   return true;
+}
+
+double WindowQr::PredictedDecrease() const {
+  double d = 0.0;
+  for (int j = 0; j < num_blocks(); ++j) d += elim_[j].decrease;
+  return d;
 }
 
 void WindowQr::Step(Eigen::VectorXd* dx) const {
   dx->setZero(dim());
   Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 16, 1> rhs;
   for (int j = num_blocks() - 1; j >= 0; --j) {
-    const Group& row = r_rows_[j];
+    const Group& row = elim_[j].r_row;
     const int sj = sizes_[j];
     const ConstMap a(row.a.data(), sj, row.width() + 1);
     rhs = -a.col(row.width());
@@ -260,34 +286,69 @@ Eigen::MatrixXd WindowQr::MarginalCovariance(int block) const {
   const int sj = sizes_[block];
   const int o = offsets_[block];
   const int d = dim() - o;
+  // T (d x sj, column-major) becomes W = R^-T E_j, block by block: R^T is
+  // block lower triangular, so W_l = R_ll^-T (E_l - sum_{i<l} R_il^T W_i).
   solve_.assign(static_cast<size_t>(d) * sj, 0.0);
-  Eigen::Map<Eigen::MatrixXd> t(solve_.data(), d, sj);
-  t.topRows(sj).setIdentity();
-  // W = R^-T E_j by forward substitution: R^T is block lower triangular.
+  double* t = solve_.data();
+  for (int c = 0; c < sj; ++c) t[c * d + c] = 1.0;
   for (int l = block; l < num_blocks(); ++l) {
-    const Group& row = r_rows_[l];
+    const Group& row = elim_[l].r_row;
     const int sl = sizes_[l];
-    const ConstMap a(row.a.data(), sl, row.width() + 1);
-    auto tl = t.middleRows(offsets_[l] - o, sl);
-    a.leftCols(sl).triangularView<Eigen::Upper>().transpose().solveInPlace(tl);
+    const double* a = row.a.data();  // column-major sl x (width + 1)
+    const int tl = offsets_[l] - o;
+    for (int c = 0; c < sj; ++c) {
+      double* w = t + c * d + tl;
+      for (int i = 0; i < sl; ++i) {
+        double v = w[i];
+        for (int k = 0; k < i; ++k) v -= a[i * sl + k] * w[k];
+        w[i] = v / a[i * sl + i];
+      }
+    }
     for (size_t k = 1; k < row.blocks.size(); ++k) {
-      const int i = row.blocks[k];
-      t.middleRows(offsets_[i] - o, sizes_[i]).noalias() -=
-          a.middleCols(row.col[k], sizes_[i]).transpose() * tl;
+      const int bi = row.blocks[k];
+      const int si = sizes_[bi];
+      const int ti = offsets_[bi] - o;
+      const double* r = a + static_cast<size_t>(row.col[k]) * sl;
+      for (int c = 0; c < sj; ++c) {
+        const double* w = t + c * d + tl;
+        double* out = t + c * d + ti;
+        for (int p = 0; p < si; ++p) {
+          double v = 0.0;
+          for (int q = 0; q < sl; ++q) v += r[p * sl + q] * w[q];
+          out[p] -= v;
+        }
+      }
     }
   }
-  return t.transpose() * t;
+  Eigen::MatrixXd sigma(sj, sj);
+  for (int x = 0; x < sj; ++x) {
+    for (int y = x; y < sj; ++y) {
+      double v = 0.0;
+      const double* tx = t + x * d;
+      const double* ty = t + y * d;
+      for (int i = 0; i < d; ++i) v += tx[i] * ty[i];
+      sigma(x, y) = sigma(y, x) = v;
+    }
+  }
+  return sigma;
 }
 
 bool WindowQr::CarriedRows(std::vector<int>* blocks, Eigen::MatrixXd* J,
-                           Eigen::VectorXd* r) const {
+                           Eigen::VectorXd* r, bool* exact_copy) const {
   blocks->clear();
-  if (num_carried_ == 0) return false;
+  std::vector<const Group*> groups;
+  for (int j = 0; j < num_marginalized_; ++j) {
+    const Group& c = elim_[j].carried;
+    if (c.rows > 0 && c.blocks.front() >= num_marginalized_) {
+      groups.push_back(&c);
+    }
+  }
+  *exact_copy = groups.size() == 1;
+  if (groups.empty()) return false;
   int rows = 0;
-  for (int g = 0; g < num_carried_; ++g) {
-    blocks->insert(blocks->end(), carried_[g].blocks.begin(),
-                   carried_[g].blocks.end());
-    rows += carried_[g].rows;
+  for (const Group* g : groups) {
+    blocks->insert(blocks->end(), g->blocks.begin(), g->blocks.end());
+    rows += g->rows;
   }
   std::sort(blocks->begin(), blocks->end());
   blocks->erase(std::unique(blocks->begin(), blocks->end()), blocks->end());
@@ -298,19 +359,18 @@ bool WindowQr::CarriedRows(std::vector<int>* blocks, Eigen::MatrixXd* J,
   const int width = col.back();
   Eigen::MatrixXd a = Eigen::MatrixXd::Zero(rows, width + 1);
   int row0 = 0;
-  for (int gi = 0; gi < num_carried_; ++gi) {
-    const Group& g = carried_[gi];
-    const ConstMap ga(g.a.data(), g.rows, g.width() + 1);
-    for (size_t k = 0; k < g.blocks.size(); ++k) {
-      const int c = IndexOf(*blocks, g.blocks[k]);
-      a.block(row0, col[c], g.rows, sizes_[g.blocks[k]]) =
-          ga.middleCols(g.col[k], sizes_[g.blocks[k]]);
+  for (const Group* g : groups) {
+    const ConstMap ga(g->a.data(), g->rows, g->width() + 1);
+    for (size_t k = 0; k < g->blocks.size(); ++k) {
+      const int c = IndexOf(*blocks, g->blocks[k]);
+      a.block(row0, col[c], g->rows, sizes_[g->blocks[k]]) =
+          ga.middleCols(g->col[k], sizes_[g->blocks[k]]);
     }
-    a.block(row0, width, g.rows, 1) = ga.col(g.width());
-    row0 += g.rows;
+    a.block(row0, width, g->rows, 1) = ga.col(g->width());
+    row0 += g->rows;
   }
   int keep = rows;
-  if (num_carried_ > 1 || rows > width) {
+  if (!*exact_copy) {
     HouseholderInPlace(a.data(), rows, width + 1, width);
     keep = std::min(rows, width);
   }

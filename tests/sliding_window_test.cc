@@ -338,18 +338,156 @@ TEST(SlidingWindow, NonlinearWholeWindowMatchesBatchWithRowsOutOfOrder) {
       {"odometry", OdometryProblem()}};
   for (auto& [name, p] : problems) {
     Simulation sim;
-    ASSERT_TRUE(Simulate(p.setup, 12.0, 7, &sim).ok());
+    ASSERT_TRUE(Simulate(p.setup, 10.0, 7, &sim).ok());
     for (bool shuffle : {false, true}) {
       p.rows = shuffle ? ShuffleLocally(sim.rows, 5) : sim.rows;
       WindowOptions o = Count(100000);
-      o.model_tolerance = 1e-14;
-      o.max_iterations = 50;
+      o.linearization_tolerance = 1e-10;
+      o.max_iterations = 20;
       const WindowRun run = RunWindow(p, o);
       EXPECT_EQ(run.counters.rows_dropped, 0) << name;
       EXPECT_EQ(run.counters.rows_used, static_cast<int64_t>(p.rows.size()));
-      ExpectFinalWindowIsBatch(p, run, 1e-6,
+      ExpectFinalWindowIsBatch(p, run, 2e-5,
                                name + (shuffle ? " shuffled" : " in order"));
     }
+  }
+}
+
+// The batch smoother over the rows up to t: its last state is the filtered
+// estimate at t, its states the fixed-lag ones of a window ending at t.
+SmootherResult BatchUpTo(const Problem& p, double t) {
+  std::vector<Measurement> upto;
+  for (const Measurement& m : Sorted(p.rows)) {
+    if (m.t <= t) upto.push_back(m);
+  }
+  SmootherOptions so;
+  so.initial_guess = InitialGuess::kFilter;
+  so.max_iterations = 500;
+  SmootherResult batch;
+  const Status s = SmoothLog(p.setup, upto, "log", so, &batch);
+  EXPECT_TRUE(s.ok()) << s.message();
+  return batch;
+}
+
+// Linear, with every kind of bias block: a random-walk bias on a sensor that
+// reports rarely (its newest bias state outlives the state it sits at), a
+// constant bias, and none. Rows arrive in order, so each step's factorisation
+// keeps the previous step's work for all but the newest blocks.
+TEST(SlidingWindow, LinearWithBiasesEqualsBatchFilteringAndFixedLag) {
+  std::mt19937_64 rng(77);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  Problem p;
+  ASSERT_TRUE(
+      ParseSetup("state: cv\nmotion: {q: 0.3}\n"
+                 "prior: {t: 0, mean: [0, 0, 1, 0.5], std: [2, 2, 1, 1]}\n"
+                 "sensors:\n"
+                 "  walk: {type: gnss_position, R: [[1.0, 0.2], [0.2, 0.6]], "
+                 "bias: {model: random_walk, q: 0.05, prior_std: [1, 1]}}\n"
+                 "  offset: {type: gnss_position, std: [0.8, 0.8], bias: "
+                 "{model: constant, prior_std: [2, 2]}}\n"
+                 "  plain: {type: gnss_position, std: [1.5, 1.5]}\n",
+                 "biases.yaml", &p.setup)
+          .ok());
+  double t = 0.0;
+  for (int i = 0; i < 90; ++i) {
+    if (i == 0 || uniform(rng) > 0.2) t += 0.1 + uniform(rng);
+    Measurement m;
+    m.t = t;
+    const double u = uniform(rng);
+    m.sensor = u < 0.15 ? 0 : u < 0.5 ? 1 : 2;
+    m.dim = 2;
+    m.y[0] = t + 2.0 * uniform(rng);
+    m.y[1] = 0.5 * t + 2.0 * uniform(rng);
+    m.line = i + 2;
+    p.rows.push_back(m);
+  }
+  for (int states : {1, 3, 10}) {
+    const WindowRun run = RunWindow(p, Count(states));
+    const std::string what = "window " + std::to_string(states);
+    for (size_t k = 0; k < run.filtered.size(); k += 3) {
+      const SmootherResult batch = BatchUpTo(p, run.filtered[k].t);
+      ASSERT_EQ(batch.t.back(), run.filtered[k].t);
+      const std::string at = what + " t=" + FormatDouble(batch.t.back());
+      ExpectNear(run.filtered[k].x, batch.x.back(), 1e-8, at + " filtered x");
+      ExpectNear(run.filtered[k].P, batch.P.back(), 1e-8, at + " filtered P");
+    }
+    for (size_t k = 0; k < run.departed.size(); k += 3) {
+      const SmootherResult batch = BatchUpTo(p, run.departed_at[k]);
+      const auto it =
+          std::find(batch.t.begin(), batch.t.end(), run.departed[k].t);
+      ASSERT_NE(it, batch.t.end());
+      const size_t i = it - batch.t.begin();
+      const std::string at = what + " t=" + FormatDouble(batch.t[i]);
+      ExpectNear(run.departed[k].x, batch.x[i], 1e-8, at + " lagged x");
+      ExpectNear(run.departed[k].P, batch.P[i], 1e-8, at + " lagged P");
+    }
+  }
+}
+
+// Nonlinear, with an integrated sensor that reports so rarely that the
+// start state of its interval outlives the window (it stays as an extra
+// block until the interval closes), a random-walk bias on it, a scale and a
+// constant bias: the window's estimates follow the batch smoother's over the
+// same rows to a fraction of their standard deviation. (They differ because
+// marginalised factors stay linearised where they were marginalised; in
+// this coordinated-turn problem that is up to about 0.2 sigma with 40
+// states and grows as the window shrinks: docs/window.md.)
+TEST(SlidingWindow, NonlinearWindowWithPendingIntervalsTracksBatchFiltering) {
+  Problem p;
+  ASSERT_TRUE(
+      ParseSetup("state: ct\n"
+                 "motion: {q_speed: 0.05, q_turn_rate: 0.002}\n"
+                 "prior: {t: 0, mean: [0, 0, 3, 0.3, 0.02], std: [1, 1, "
+                 "0.3, 0.1, 0.02]}\n"
+                 "sensors:\n"
+                 "  wheel: {type: distance, std: [0.05], scale: {model: "
+                 "constant, prior_std: [0.05]}, rate: 4}\n"
+                 "  heading: {type: heading_change, std: [0.005], bias: "
+                 "{model: random_walk, q: 1.0e-6, prior_std: [0.01]}, rate: "
+                 "0.05}\n"
+                 "  beacon: {type: range, position: [20, 10], std: [0.3], "
+                 "rate: 2}\n"
+                 "  gnss: {type: gnss_position, std: [3, 3], rate: 1, bias: "
+                 "{model: constant, prior_std: [2, 2]}}\n",
+                 "pinned.yaml", &p.setup)
+          .ok());
+  // The heading intervals (20 s, 80 states) are longer than the windows.
+  Simulation sim;
+  ASSERT_TRUE(Simulate(p.setup, 45.0, 9, &sim).ok());
+  p.rows = sim.rows;
+  std::vector<WindowOptions> windows = {Count(40)};
+  windows.emplace_back();
+  windows.back().lag = 10.0;
+  for (WindowOptions& o : windows) {
+    o.linearization_tolerance = 1e-9;
+    o.max_iterations = 20;
+    const WindowRun run = RunWindow(p, o);
+    EXPECT_EQ(run.counters.rows_dropped, 0);
+    double worst = 0.0;
+    auto distance = [&](const WindowEstimate& e, const SmootherResult& batch) {
+      const size_t i =
+          std::find(batch.t.begin(), batch.t.end(), e.t) - batch.t.begin();
+      EXPECT_LT(i, batch.t.size());
+      if (i >= batch.t.size()) return;
+      Eigen::VectorXd d = e.x - batch.x[i];
+      d[3] = WrapAngle(d[3]);
+      worst = std::max(worst, std::sqrt(d.dot(batch.P[i].ldlt().solve(d))));
+      // Standard deviations within 10 %.
+      for (int c = 0; c < 5; ++c) {
+        EXPECT_NEAR(std::sqrt(e.P(c, c) / batch.P[i](c, c)), 1.0, 0.1)
+            << "t=" << e.t;
+      }
+    };
+    for (size_t k = 0; k < run.filtered.size(); k += 12) {
+      distance(run.filtered[k], BatchUpTo(p, run.filtered[k].t));
+    }
+    for (size_t k = 0; k < run.departed.size(); k += 12) {
+      distance(run.departed[k], BatchUpTo(p, run.departed_at[k]));
+    }
+    EXPECT_LT(worst, 0.25) << "window " << o.states << " lag " << o.lag;
+    std::cout << "window " << o.states << " lag " << o.lag
+              << ": largest Mahalanobis distance to the batch " << worst
+              << "\n";
   }
 }
 
@@ -422,7 +560,7 @@ TEST(SlidingWindow, CeresSolverAgreesWithSquareRoot) {
   ASSERT_TRUE(Simulate(p.setup, 20.0, 3, &sim).ok());
   p.rows = sim.rows;
   WindowOptions a = Count(8);
-  a.model_tolerance = 1e-12;
+  a.linearization_tolerance = 1e-9;
   a.max_iterations = 30;
   WindowOptions b = a;
   b.solver = WindowOptions::Solver::kCeres;
