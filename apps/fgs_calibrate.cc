@@ -1,0 +1,151 @@
+// fgs_calibrate: learns constant sensor biases and scales (and optionally
+// the noise) from training logs; writes the calibrated setup.
+
+#include <cmath>
+#include <iostream>
+
+#include "apps/app_util.h"
+#include "gflags/gflags.h"
+#include "glog/logging.h"
+#include "problems/setup.h"
+#include "solver/calibrator.h"
+
+DEFINE_string(setup, "",
+              "sensor setup (YAML); biases and scales with model: constant and "
+              "no value are calibrated");
+DEFINE_string(logs, "",
+              "training logs, comma separated (CSV: t,sensor,y1[,y2])");
+DEFINE_string(truths, "",
+              "optional truths, one per log in the same order, comma separated "
+              "(CSV: t,x1..xn or a subset of the columns)");
+DEFINE_string(out, "", "output: the calibrated setup (YAML)");
+DEFINE_bool(estimate_noise, false,
+            "also re-estimate each sensor's R from the residuals and write it");
+DEFINE_bool(allow_unobservable, false,
+            "write the rest when some parameters are not observable (they are "
+            "named on stderr)");
+DEFINE_int32(max_iterations, 100,
+             "solver iterations at most per solve (1 to 10000)");
+DEFINE_int32(threads, 1, "threads for the solver (1 to 64)");
+DEFINE_bool(quiet, false, "no progress lines (glog) on stderr");
+
+namespace {
+
+fgs::Status SplitList(const std::string& flag, const std::string& value,
+                      std::vector<std::string>* items) {
+  items->clear();
+  if (value.empty()) return fgs::Status::Ok();
+  size_t start = 0;
+  for (;;) {
+    const size_t comma = value.find(',', start);
+    const std::string item = value.substr(
+        start, comma == std::string::npos ? std::string::npos : comma - start);
+    if (item.empty()) {
+      return fgs::Status::Error("--" + flag + " has an empty file name in '" +
+                                value + "'");
+    }
+    items->push_back(item);
+    if (comma == std::string::npos) break;
+    start = comma + 1;
+  }
+  return fgs::Status::Ok();
+}
+
+std::string Stds(const Eigen::MatrixXd& cov) {
+  std::string out;
+  for (int i = 0; i < cov.rows(); ++i) {
+    out += (i ? ", " : "") + std::to_string(std::sqrt(cov(i, i)));
+  }
+  return out;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  fgs::InitProgram(
+      "Calibrates constant sensor biases and scales from training logs, "
+      "jointly over all logs (one calibration, a trajectory per log), with or "
+      "without truths, and writes the setup with value and cov filled in for "
+      "every calibrated parameter. Fails, naming them, if the logs cannot "
+      "determine some parameters.\n"
+      "usage: fgs_calibrate --setup=setup.yaml --logs=a.csv,b.csv "
+      "[--truths=ta.csv,tb.csv] --out=calibrated.yaml [--estimate_noise] "
+      "[--allow_unobservable]",
+      &argc, &argv);
+  using fgs::Fail;
+  fgs::Status s = fgs::NoPositionalArguments(argc, argv);
+  if (s.ok()) {
+    s = fgs::RequireFlags(
+        {{"setup", FLAGS_setup}, {"logs", FLAGS_logs}, {"out", FLAGS_out}});
+  }
+  if (!s.ok()) return Fail(s);
+  if (FLAGS_max_iterations < 1 || FLAGS_max_iterations > 10000) {
+    return Fail(fgs::Status::Error("--max_iterations must be in 1..10000"));
+  }
+  if (FLAGS_threads < 1 || FLAGS_threads > 64) {
+    return Fail(fgs::Status::Error("--threads must be in 1..64"));
+  }
+  std::vector<std::string> log_paths, truth_paths;
+  if (s = SplitList("logs", FLAGS_logs, &log_paths); !s.ok()) return Fail(s);
+  if (s = SplitList("truths", FLAGS_truths, &truth_paths); !s.ok())
+    return Fail(s);
+  if (!truth_paths.empty() && truth_paths.size() != log_paths.size()) {
+    return Fail(fgs::Status::Error(
+        "--truths names " + std::to_string(truth_paths.size()) +
+        " file(s) but --logs names " + std::to_string(log_paths.size()) +
+        ": give one truth per log, in the same order"));
+  }
+  if (FLAGS_quiet) FLAGS_minloglevel = 1;
+
+  fgs::CalibratorOptions options;
+  options.estimate_noise = FLAGS_estimate_noise;
+  options.allow_unobservable = FLAGS_allow_unobservable;
+  options.max_iterations = FLAGS_max_iterations;
+  options.num_threads = FLAGS_threads;
+  options.progress = !FLAGS_quiet;
+
+  fgs::Setup setup;
+  if (s = fgs::LoadSetup(FLAGS_setup, &setup); !s.ok()) return Fail(s);
+  std::vector<fgs::CalibrationLog> logs;
+  if (s = fgs::LoadCalibrationLogs(setup, log_paths, truth_paths, &logs);
+      !s.ok())
+    return Fail(s);
+  fgs::CalibrationResult result;
+  if (s = fgs::Calibrate(setup, logs, options, &result); !s.ok())
+    return Fail(s);
+  if (s = fgs::WriteCalibratedSetup(FLAGS_out, result); !s.ok()) return Fail(s);
+
+  std::cout << "calibrated from " << logs.size() << " log(s) ("
+            << result.num_rows << " rows, " << result.num_states << " states"
+            << (truth_paths.empty() ? "" : ", with truths") << ") in "
+            << result.iterations << " solver iterations, final cost "
+            << result.final_cost << "\n";
+  for (const fgs::CalibratedParameter& p : result.parameters) {
+    std::cout << "  " << p.name << ":";
+    if (p.written) {
+      for (int i = 0; i < p.value.size(); ++i) {
+        std::cout << (i ? "," : "") << " " << p.value[i] << " +- "
+                  << std::sqrt(p.cov(i, i));
+      }
+      if (p.has_prior) std::cout << " (prior std " << Stds(p.prior_cov) << ")";
+    } else {
+      std::cout << " not written";
+    }
+    if (!p.observable) std::cout << "  NOT OBSERVABLE: " << p.why;
+    std::cout << "\n";
+  }
+  for (const fgs::NoiseEstimate& n : result.noise) {
+    if (n.rows == 0) continue;
+    std::cout << "  noise '" << n.sensor << "': std " << Stds(n.old_R) << " -> "
+              << Stds(n.new_R) << " (" << n.rows << " rows, "
+              << n.effective_parameters << " effective parameters)";
+    if (!n.updated) std::cout << " " << n.note;
+    std::cout << "\n";
+  }
+  if (options.estimate_noise) {
+    std::cout << "  noise: " << result.noise_rounds
+              << " round(s) of re-estimation\n";
+  }
+  std::cout << "wrote " << FLAGS_out << "\n";
+  return 0;
+}
