@@ -60,6 +60,12 @@ Status ReadStateTable(const std::string& path, int state_dim,
   for (; i < header.size() && !header[i].empty() && header[i][0] == 'x'; ++i) {
     const int k = ParseIndex(header[i], 'x');
     if (k < 1) return lines.Error("bad column name '" + header[i] + "'");
+    // The covariance's names P<i><j> are unambiguous up to 9 components
+    // (fgs states have 4 or 5).
+    if (k > 9) {
+      return lines.Error("column " + header[i] +
+                         " is not a state column (at most x9)");
+    }
     if (state_dim > 0 && k > state_dim) {
       return lines.Error("column " + header[i] + " is not in the state (" +
                          std::to_string(state_dim) + " components)");
@@ -76,8 +82,8 @@ Status ReadStateTable(const std::string& path, int state_dim,
   if (i < header.size()) {
     // Covariance columns: exactly the upper triangle of the full state.
     int n = state_dim > 0 ? state_dim : max_x;
-    const std::vector<std::string> expected = CovarianceColumnNames(n);
-    const std::vector<std::string> got(header.begin() + i, header.end());
+    const std::string p_range =
+        "P11..P" + std::to_string(n) + std::to_string(n);
     if (header[i].empty()) {
       return lines.Error("column " + std::to_string(i + 1) +
                          " has no name (a trailing comma?)");
@@ -85,11 +91,13 @@ Status ReadStateTable(const std::string& path, int state_dim,
     if (header[i][0] != 'P') {
       return lines.Error("unknown column '" + header[i] +
                          "' (expected t, x1..xn, then optionally " +
-                         expected.front() + ".." + expected.back() + ")");
+                         p_range + ")");
     }
-    if (got != expected) {
+    const std::vector<std::string> got(header.begin() + i, header.end());
+    if (got.size() != static_cast<size_t>(n * (n + 1) / 2) ||
+        got != CovarianceColumnNames(n)) {
       return lines.Error("after the state columns expected the covariance "
-                         "columns " + expected.front() + ".." + expected.back());
+                         "columns " + p_range);
     }
     if (static_cast<int>(num_x) != n) {
       return lines.Error("estimates with covariances must give all " +

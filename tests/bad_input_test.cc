@@ -362,6 +362,10 @@ std::vector<BadInput> Cases() {
   c.push_back(EvaluateCase("EstimatesCovarianceNotPositiveDefinite", "est.csv",
                            Estimates("1,0,0,0,-1,0,0,1,0,1"), 3,
                            "not positive definite"));
+  // Once a memory bomb: 13 million covariance names for x5204.
+  c.push_back(EvaluateCase("EstimatesHugeColumnIndex", "est.csv",
+                           "t,x1,x2,x5204,P11\n1,5,2,0,1\n", 1,
+                           "x5204 is not a state column"));
   c.push_back(EvaluateCase("EstimatesCovarianceColumnsWrong", "est.csv",
                            "t,x1,x2,x3,x4,P11\n1,5,2,5,2,1\n", 1,
                            "covariance columns P11..P44"));
