@@ -70,6 +70,9 @@ if(FGS_BUILD_BENCHMARKS)
     add_subdirectory(bench)
   endif()
 endif()
+if(FGS_FUZZ)
+  add_subdirectory(fuzz)
+endif()
 
 # The CMake package: find_package(fgs) gives fgs::fgs_solver and friends.
 include(GNUInstallDirs)
