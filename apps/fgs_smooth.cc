@@ -59,6 +59,11 @@ int main(int argc, char** argv) {
   if (s = fgs::ReadLog(FLAGS_log, setup, &rows); !s.ok()) return Fail(s);
   fgs::SmootherResult result;
   if (s = fgs::SmoothLog(setup, rows, FLAGS_log, options, &result); !s.ok()) return Fail(s);
+  if (!result.converged) {
+    std::cerr << "fgs_smooth: warning: " << FLAGS_log
+              << ": the solver did not converge (" << result.summary.message
+              << "); writing the unconverged estimates (--allow_unconverged)\n";
+  }
   if (s = fgs::WriteEstimates(FLAGS_out, result.t, result.x, result.P); !s.ok()) return Fail(s);
   if (!FLAGS_biases_out.empty()) {
     if (s = fgs::WriteParameterEstimates(FLAGS_biases_out, result.parameters); !s.ok()) {
@@ -69,6 +74,11 @@ int main(int argc, char** argv) {
             << " rows in " << result.summary.iterations.size() - 1
             << " iterations (" << (result.converged ? "converged" : "NOT converged")
             << "), final cost " << result.final_cost << "\n";
+  for (size_t i = 0; i < result.gated_per_sensor.size(); ++i) {
+    if (result.gated_per_sensor[i] == 0) continue;
+    std::cout << "gated " << result.gated_per_sensor[i] << " rows of sensor "
+              << setup.sensors[i].name << "\n";
+  }
   for (const fgs::ParameterEstimate& p : result.parameters) {
     if (p.t != result.t.front()) continue;  // random walks: see --biases_out
     std::cout << "  " << p.sensor << ":";

@@ -137,6 +137,19 @@ Status BuildFactorGraph(const Setup& setup,
     graph->problem = std::unique_ptr<ceres::Problem, ProblemDeleter>(
         options.problem, borrowed);
   }
+  // Gated rows are removed from the problem after the initial-guess filter
+  // (solver/gating.h): a problem of the graph's own is then made with fast
+  // removal (else each removal scans the whole problem). Only then: fast
+  // removal keeps a residual set per parameter block.
+  bool gated = false;
+  for (const SensorSpec& s : setup.sensors) gated = gated || s.gate > 0.0;
+  if (gated && options.problem == nullptr &&
+      graph->problem->NumResidualBlocks() == 0 &&
+      graph->problem->NumParameterBlocks() == 0) {
+    ceres::Problem::Options problem_options = FactorGraphProblemOptions();
+    problem_options.enable_fast_removal = true;
+    graph->problem = std::make_unique<ceres::Problem>(problem_options);
+  }
   ceres::Problem& problem = *graph->problem;
   SharedParameters* shared = options.shared;
   graph->state_type = setup.state;
@@ -183,6 +196,7 @@ Status BuildFactorGraph(const Setup& setup,
     const SensorSpec& spec = setup.sensors[s];
     SensorBlocks& b = graph->sensors[s];
     b.name = spec.name;
+    b.gate = spec.gate;
     if (rows_per_sensor[s] == 0) continue;
     b.bias_model = spec.bias.model;
     b.bias_dim = spec.bias.enabled() ? spec.type->dim : 0;

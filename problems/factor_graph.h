@@ -30,6 +30,9 @@ struct SensorBlocks {
   bool has_scale = false;
   bool scale_estimated = false;
   double scale = 0.0;
+  // The sensor's chi-square gate probability (SensorSpec::gate), 0 = off;
+  // applied by the initial-guess filter (solver/gating.h).
+  double gate = 0.0;
 
   // Constant biases and scales shared between graphs (SharedParameters)
   // live there; these point to them, or are null.

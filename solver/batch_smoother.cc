@@ -6,8 +6,10 @@
 
 #include "ceres/iteration_callback.h"
 #include "glog/logging.h"
+#include "problems/output_file.h"
 #include "solver/block_matrix.h"
 #include "solver/block_qr.h"
+#include "solver/gating.h"
 #include "solver/linearization.h"
 
 namespace fgs {
@@ -144,51 +146,125 @@ Status SolveGraph(const SmootherOptions& options, FactorGraph* graph,
   }
   if (hand_over_test.handed_over) return Status::Ok();
   if (!*converged && !options.allow_unconverged) {
-    return Status::Error("the solver did not converge in " +
-                         std::to_string(summary->iterations.size()) +
-                         " iterations (" + summary->message +
-                         "); --allow_unconverged writes the result anyway");
+    // iterations[0] is the starting point.
+    return Status::Error(
+        "the solver did not converge in " +
+        std::to_string(std::max<int>(
+            0, static_cast<int>(summary->iterations.size()) - 1)) +
+        " iterations (" + summary->message +
+        "); --allow_unconverged writes the result anyway");
   }
-  if (!*converged) {
-    LOG(WARNING) << "the solver did not converge: " << summary->message;
-  }
+  // Not converged but allowed: the caller reports it (converged is false).
   return Status::Ok();
 }
+
+namespace {
+
+// A solver fault, named: "log: fault", or "log:line: ..." for the first row
+// whose cost is not finite at the current point (the prior's or a motion
+// cost is named likewise).
+Status NameFault(const Status& fault, FactorGraph& graph,
+                 const std::vector<Measurement>& rows,
+                 const std::string& log_path) {
+  ceres::Problem& problem = *graph.problem;
+  std::vector<double> r;
+  auto finite = [&](ceres::ResidualBlockId id) {
+    r.resize(problem.GetCostFunctionForResidualBlock(id)->num_residuals());
+    double cost = 0.0;
+    return problem.EvaluateResidualBlock(id, /*apply_loss_function=*/true,
+                                         &cost, r.data(), nullptr) &&
+           std::isfinite(cost);
+  };
+  for (const MeasurementEntry& m : graph.measurements) {
+    if (finite(m.id)) continue;
+    return Status::AtLine(
+        log_path, rows[m.row].line,
+        "the cost of this row (sensor '" + graph.sensors[m.sensor].name +
+            "') is not finite at the estimate: " + fault.message());
+  }
+  if (graph.prior != nullptr && !finite(graph.prior)) {
+    return Status::AtLine(
+        log_path, 0,
+        "the prior's cost is not finite at the estimate: " + fault.message());
+  }
+  for (size_t k = 0; k < graph.motion.size(); ++k) {
+    if (finite(graph.motion[k])) continue;
+    return Status::AtLine(
+        log_path, 0,
+        "the motion cost from t=" + FormatDouble(graph.times[k]) +
+            " to t=" + FormatDouble(graph.times[k + 1]) +
+            " is not finite at the estimate: " + fault.message());
+  }
+  return Status::AtLine(log_path, 0, fault.message());
+}
+
+// Reports the rows the filter gated (in row order, counted per sensor) and
+// takes them out of the graph.
+void TakeOutGatedRows(const Setup& setup, const std::vector<Measurement>& rows,
+                      const std::vector<GatedMeasurement>& gated,
+                      FactorGraph* graph, SmootherResult* result) {
+  result->gated.clear();
+  result->gated_per_sensor.assign(setup.sensors.size(), 0);
+  for (const GatedMeasurement& g : gated) {
+    const MeasurementEntry& m = graph->measurements[g.measurement];
+    SmootherResult::GatedRow row;
+    row.row = m.row;
+    row.line = rows[m.row].line;
+    row.sensor = m.sensor;
+    row.nis = g.nis;
+    row.threshold = g.threshold;
+    result->gated.push_back(row);
+    ++result->gated_per_sensor[m.sensor];
+  }
+  std::sort(result->gated.begin(), result->gated.end(),
+            [](const SmootherResult::GatedRow& a,
+               const SmootherResult::GatedRow& b) { return a.row < b.row; });
+  RemoveGatedMeasurements(gated, graph);
+}
+
+}  // namespace
 
 Status SmoothLog(const Setup& setup, const std::vector<Measurement>& rows,
                  const std::string& log_path, const SmootherOptions& options,
                  SmootherResult* result) {
   FactorGraph graph;
   FGS_RETURN_IF_ERROR(BuildFactorGraph(setup, rows, log_path, &graph));
-  InitializeStates(options.initial_guess, &graph);
+  std::vector<GatedMeasurement> gated;
+  InitializeStates(options.initial_guess, &graph, &gated);
+  TakeOutGatedRows(setup, rows, gated, &graph, result);
+  // Solver and covariance faults name the log (and a row whose cost is not
+  // finite).
+  auto named = [&](const Status& s) {
+    return s.ok() ? s : NameFault(s, graph, rows, log_path);
+  };
   // With covariances, Ceres hands over to the square-root Gauss-Newton
   // passes once its steps are Gauss-Newton steps (see SolveGraph).
   bool handed_over = false;
-  FGS_RETURN_IF_ERROR(SolveGraph(options, &graph, &result->summary,
-                                 &result->converged,
-                                 options.compute_covariances, &handed_over));
+  FGS_RETURN_IF_ERROR(
+      named(SolveGraph(options, &graph, &result->summary, &result->converged,
+                       options.compute_covariances, &handed_over)));
   result->final_cost = result->summary.final_cost;
 
   const std::vector<FactorGraph::Block> blocks = graph.OrderedBlocks();
   std::vector<Eigen::MatrixXd> covs(blocks.size());
   if (options.compute_covariances) {
     bool settled = false;
-    FGS_RETURN_IF_ERROR(PolishAndComputeCovariances(
-        blocks, &graph, &covs, &result->final_cost, &settled));
+    FGS_RETURN_IF_ERROR(named(PolishAndComputeCovariances(
+        blocks, &graph, &covs, &result->final_cost, &settled)));
     if (handed_over && settled) result->converged = true;
     if (handed_over && !settled) {
       // The passes did not settle where Ceres handed over: Ceres finishes
       // by its own criteria (its iterations appended to the first run's),
       // and the passes run again from its answer.
       ceres::Solver::Summary first = result->summary;
-      FGS_RETURN_IF_ERROR(
-          SolveGraph(options, &graph, &result->summary, &result->converged));
+      FGS_RETURN_IF_ERROR(named(
+          SolveGraph(options, &graph, &result->summary, &result->converged)));
       first.iterations.insert(first.iterations.end(),
                               result->summary.iterations.begin() + 1,
                               result->summary.iterations.end());
       result->summary.iterations = std::move(first.iterations);
-      FGS_RETURN_IF_ERROR(PolishAndComputeCovariances(
-          blocks, &graph, &covs, &result->final_cost, &settled));
+      FGS_RETURN_IF_ERROR(named(PolishAndComputeCovariances(
+          blocks, &graph, &covs, &result->final_cost, &settled)));
     }
   }
 
@@ -235,8 +311,16 @@ Status SmoothLog(const Setup& setup, const std::vector<Measurement>& rows,
       result->parameters.push_back(std::move(e));
     }
   }
-  for (const Eigen::VectorXd& x : result->x) {
-    if (!x.allFinite()) return Status::Error("the estimate is not finite");
+  // Never hand out a NaN: every value and covariance must be finite.
+  bool finite = true;
+  for (const Eigen::VectorXd& x : result->x) finite = finite && x.allFinite();
+  for (const Eigen::MatrixXd& P : result->P) finite = finite && P.allFinite();
+  for (const ParameterEstimate& p : result->parameters) {
+    finite = finite && p.value.allFinite() && p.cov.allFinite();
+  }
+  if (!finite) {
+    return Status::AtLine(log_path, 0,
+                          "the estimate or its covariance is not finite");
   }
   return Status::Ok();
 }

@@ -42,6 +42,19 @@ struct SmootherResult {
   ceres::Solver::Summary summary;
   bool converged = false;
   double final_cost = 0.0;
+
+  // Rows that failed their sensor's chi-square gate (SensorSpec::gate) in
+  // the initial-guess filter and were left out of the solve
+  // (solver/gating.h), in row order.
+  struct GatedRow {
+    int row = 0;     // index into the sorted rows
+    int line = 0;    // line in the log
+    int sensor = 0;  // index into Setup::sensors
+    double nis = 0.0;
+    double threshold = 0.0;
+  };
+  std::vector<GatedRow> gated;
+  std::vector<int> gated_per_sensor;  // by Setup::sensors index
 };
 
 // Smooths sorted, checked rows (ReadLog's output).
@@ -69,14 +82,14 @@ Status SolveGraph(const SmootherOptions& options, FactorGraph* graph,
 // Gauss-Newton passes in square-root form (solver/block_qr.h) from the
 // graph's current point over `blocks` (FactorGraph::OrderedBlocks()), each
 // step kept only if it does not raise the cost, until a step moves no
-// component by more than 1e-8 of its standard deviation (at most four
-// passes); then the marginal covariance of every block, at the last
+// component by more than 1e-6 of its standard deviation (at most four
+// linearisations); then the marginal covariance of every block, at the last
 // linearisation point (within that fraction of a standard deviation of the
 // estimate, so the Jacobians and the covariances are the same to that
 // order). *cost is the final cost; *settled tells whether the last step was
 // negligible, *passes (if given) how many linearisations it took. On a
 // linear problem the first step lands on the exact answer, free of the
-// normal equations' rounding.
+// normal equations' rounding, and the covariances are exact.
 Status PolishAndComputeCovariances(
     const std::vector<FactorGraph::Block>& blocks, FactorGraph* graph,
     std::vector<Eigen::MatrixXd>* covs, double* cost, bool* settled,

@@ -153,7 +153,8 @@ Augmentation Augment(FactorGraph* graph) {
 // parameters nor clones D is the state dimension, fixed, which keeps the
 // per-state work free of heap allocations.
 template <int D>
-void Initialize(InitialGuess guess, Augmentation* aug, FactorGraph* graph) {
+void Initialize(InitialGuess guess, Augmentation* aug, FactorGraph* graph,
+                std::vector<GatedMeasurement>* gated) {
   using Vec = Eigen::Matrix<double, D, 1>;
   using Mat = Eigen::Matrix<double, D, D>;
   // The state's own dimension: D when there are no parameters.
@@ -242,6 +243,48 @@ void Initialize(InitialGuess guess, Augmentation* aug, FactorGraph* graph) {
   for (int c = 0; c < aug->num_clones; ++c)
     z.segment(dp + n * c, n) = z.head(n);
   std::vector<const double*> eval_blocks;
+  // A row's whitened residual and its Jacobian over z at the current z, into
+  // rows [at, at + m) of rr and J; false if the cost cannot be evaluated.
+  auto evaluate_row = [&](const MeasurementEntry& m, int at) {
+    const int me = m.cost->num_residuals();
+    je.resize(m.blocks.size());
+    jacobians.assign(m.blocks.size(), nullptr);
+    const int wrt = m.prev_state >= 0 ? 1 : 0;
+    eval_blocks.assign(m.blocks.begin(), m.blocks.end());
+    if (wrt == 1) eval_blocks[0] = z.data() + clone_at(m.sensor);
+    for (size_t i = 0; i < m.blocks.size(); ++i) {
+      if (i > static_cast<size_t>(wrt) &&
+          problem.IsParameterBlockConstant(m.blocks[i])) {
+        continue;
+      }
+      je[i].resize(me, problem.ParameterBlockSize(m.blocks[i]));
+      jacobians[i] = je[i].data();
+    }
+    if (!EvaluateCost(*m.cost, eval_blocks.data(), rr.data() + at,
+                      jacobians.data())) {
+      return false;
+    }
+    auto rows_of = J.middleRows(at, me);
+    rows_of.setZero();
+    rows_of.leftCols(n) = je[wrt];
+    if (wrt == 1) rows_of.middleCols(clone_at(m.sensor), n) = je[0];
+    for (size_t i = wrt + 1; i < m.blocks.size(); ++i) {
+      if (jacobians[i] == nullptr) continue;
+      const int w = static_cast<int>(i) == wrt + 1 && m.bias_block >= 0
+                        ? aug->walk_slot[m.sensor]
+                        : -1;
+      const int slot = w >= 0 ? w : aug->constant_slot.at(m.blocks[i]);
+      const auto& s = aug->slots[slot];
+      rows_of.middleCols(n + s.offset, s.size) += je[i];
+    }
+    return true;
+  };
+  // Gating: each sensor's threshold (infinite: no gate), found on first use;
+  // by row of the current state, whether it was gated.
+  std::vector<double> gate_threshold(graph->sensors.size(), -1.0);
+  bool any_gate = false;
+  for (const SensorBlocks& b : graph->sensors) any_gate |= b.gate > 0.0;
+  std::vector<char> row_gated;
   size_t next_measurement = 0;
   for (int k = 0; k < num_states; ++k) {
     Eigen::Map<Eigen::VectorXd> x(graph->state(k), n);
@@ -301,44 +344,33 @@ void Initialize(InitialGuess guess, Augmentation* aug, FactorGraph* graph) {
     }
     // Update with every row at this state, iterated: at z_i,
     // -r(z_i) - J (z_prior - z_i) = J dz + noise,  dz = z - z_prior.
+    // Gate each row of a gated sensor on its own against the prediction
+    // (z, P): NIS = r^T (J P J^T + I)^-1 r (solver/gating.h).
+    row_gated.assign(next_measurement - first, 0);
+    for (size_t e = first; any_gate && e < next_measurement; ++e) {
+      const MeasurementEntry& m = graph->measurements[e];
+      const double gate = graph->sensors[m.sensor].gate;
+      if (!(gate > 0.0)) continue;
+      const int me = m.cost->num_residuals();
+      double& threshold = gate_threshold[m.sensor];
+      if (threshold < 0.0) threshold = GateThreshold(gate, me);
+      if (!evaluate_row(m, 0)) continue;  // not judged (not used either)
+      const GateTest test = TestGate(rr.head(me), J.topRows(me), P, threshold);
+      if (test.passed) continue;
+      row_gated[e - first] = 1;
+      if (gated != nullptr) {
+        gated->push_back({static_cast<int>(e), test.nis, test.threshold});
+      }
+    }
     if (next_measurement > first) {
       const Vec z_prior = z;
       for (int it = 0; it < 4; ++it) {
         int rows = 0;
         for (size_t e = first; e < next_measurement; ++e) {
           const MeasurementEntry& m = graph->measurements[e];
-          const int me = m.cost->num_residuals();
-          je.resize(m.blocks.size());
-          jacobians.assign(m.blocks.size(), nullptr);
-          const int wrt = m.prev_state >= 0 ? 1 : 0;
-          eval_blocks.assign(m.blocks.begin(), m.blocks.end());
-          if (wrt == 1) eval_blocks[0] = z.data() + clone_at(m.sensor);
-          for (size_t i = 0; i < m.blocks.size(); ++i) {
-            if (i > static_cast<size_t>(wrt) &&
-                problem.IsParameterBlockConstant(m.blocks[i])) {
-              continue;
-            }
-            je[i].resize(me, problem.ParameterBlockSize(m.blocks[i]));
-            jacobians[i] = je[i].data();
-          }
-          if (!EvaluateCost(*m.cost, eval_blocks.data(), rr.data() + rows,
-                            jacobians.data())) {
-            continue;
-          }
-          auto rows_of = J.middleRows(rows, me);
-          rows_of.setZero();
-          rows_of.leftCols(n) = je[wrt];
-          if (wrt == 1) rows_of.middleCols(clone_at(m.sensor), n) = je[0];
-          for (size_t i = wrt + 1; i < m.blocks.size(); ++i) {
-            if (jacobians[i] == nullptr) continue;
-            const int w = static_cast<int>(i) == wrt + 1 && m.bias_block >= 0
-                              ? aug->walk_slot[m.sensor]
-                              : -1;
-            const int slot = w >= 0 ? w : aug->constant_slot.at(m.blocks[i]);
-            const auto& s = aug->slots[slot];
-            rows_of.middleCols(n + s.offset, s.size) += je[i];
-          }
-          rows += me;
+          if (row_gated[e - first]) continue;
+          if (!evaluate_row(m, rows)) continue;
+          rows += m.cost->num_residuals();
         }
         if (rows == 0) break;
         const auto Jr = J.topRows(rows);
@@ -429,9 +461,33 @@ void Initialize(InitialGuess guess, Augmentation* aug, FactorGraph* graph) {
 
 }  // namespace
 
-void InitializeStates(InitialGuess guess, FactorGraph* graph) {
+void InitializeStates(InitialGuess guess, FactorGraph* graph,
+                      std::vector<GatedMeasurement>* gated) {
   const int n = graph->dim;
   const int num_states = graph->num_states();
+  if (gated != nullptr) gated->clear();
+  if (guess == InitialGuess::kPrior && gated != nullptr &&
+      std::any_of(graph->sensors.begin(), graph->sensors.end(),
+                  [](const SensorBlocks& b) { return b.gate > 0.0; })) {
+    // The gate needs the filter's predictions: run the forward pass for its
+    // verdicts, then put every state, bias and scale back where it was.
+    const std::vector<double> states = graph->states;
+    std::vector<std::vector<double>> parameters;
+    auto each_block = [&](auto&& f) {
+      for (SensorBlocks& b : graph->sensors) {
+        for (int j = 0; j < b.num_bias_blocks(); ++j) f(b.bias(j), b.bias_dim);
+        if (b.has_scale) f(b.scale_block(), 1);
+      }
+    };
+    each_block([&](double* p, int size) { parameters.emplace_back(p, p + size); });
+    InitializeStates(InitialGuess::kFilter, graph, gated);
+    std::copy(states.begin(), states.end(), graph->states.begin());
+    size_t i = 0;
+    each_block([&](double* p, int size) {
+      std::copy(parameters[i].begin(), parameters[i].end(), p);
+      ++i;
+    });
+  }
   if (guess == InitialGuess::kPrior) {
     const Eigen::VectorXd prior_mean =
         Eigen::Map<const Eigen::VectorXd>(graph->state(0), n);
@@ -443,11 +499,11 @@ void InitializeStates(InitialGuess guess, FactorGraph* graph) {
   Augmentation aug = Augment(graph);
   const bool plain = aug.size == 0 && aug.num_clones == 0;
   if (plain && n == 4) {
-    Initialize<4>(guess, &aug, graph);
+    Initialize<4>(guess, &aug, graph, gated);
   } else if (plain && n == 5) {
-    Initialize<5>(guess, &aug, graph);
+    Initialize<5>(guess, &aug, graph, gated);
   } else {
-    Initialize<Eigen::Dynamic>(guess, &aug, graph);
+    Initialize<Eigen::Dynamic>(guess, &aug, graph, gated);
   }
 }
 

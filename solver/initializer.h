@@ -20,11 +20,25 @@
 // backward pass the RTS smoother (the backward pass runs on the state and
 // parameters, not on the clones, so with two-state factors it is an
 // approximation: good enough for a starting point).
+//
+// Gating (SensorBlocks::gate > 0, solver/gating.h): before the update at a
+// state, each row of a gated sensor is tested against the prediction (the
+// predicted [x, parameters, clones] and their covariance, every row of that
+// state on its own); a row that fails is not used in the update and is
+// reported. An integrated sensor's gated row still ends its interval: the
+// next row measures from its time (its factor starts at that state in the
+// graph), so the clone is reset there as for any row; only the gated
+// interval's information is lost. With kPrior the gate needs the filter's
+// predictions: the forward pass runs for it, and the states and parameters
+// are then put back at the prior's mean.
 
 #ifndef FGS_SOLVER_INITIALIZER_H_
 #define FGS_SOLVER_INITIALIZER_H_
 
+#include <vector>
+
 #include "problems/factor_graph.h"
+#include "solver/gating.h"
 
 namespace fgs {
 
@@ -34,7 +48,13 @@ enum class InitialGuess {
   kSmoother,  // forward EKF, then the RTS backward pass
 };
 
-void InitializeStates(InitialGuess guess, FactorGraph* graph);
+// The filter gates rows whether or not `gated` is given; `gated` (optional)
+// receives the gated rows, in the graph's order. They stay in
+// graph->measurements and in the problem (the batch smoother then removes
+// them: RemoveGatedMeasurements). With kPrior and no `gated` nothing is
+// gated (no filter runs).
+void InitializeStates(InitialGuess guess, FactorGraph* graph,
+                      std::vector<GatedMeasurement>* gated = nullptr);
 
 }  // namespace fgs
 

@@ -1,0 +1,244 @@
+// Chi-square gating (solver/gating.h): the test itself against dense
+// algebra, the initial-guess filter's verdicts, the smoother's removal and
+// report, and an integrated sensor's gated row.
+
+#include "solver/gating.h"
+
+#include <cmath>
+#include <limits>
+#include <random>
+#include <string>
+#include <vector>
+
+#include "Eigen/Dense"
+#include "gtest/gtest.h"
+#include "problems/factor_graph.h"
+#include "problems/setup.h"
+#include "problems/simulator.h"
+#include "solver/batch_smoother.h"
+#include "solver/initializer.h"
+
+namespace fgs {
+namespace {
+
+Eigen::MatrixXd RandomSpd(int d, std::mt19937_64* rng) {
+  std::normal_distribution<double> n(0.0, 1.0);
+  Eigen::MatrixXd a(d, d);
+  for (int i = 0; i < d * d; ++i) a.data()[i] = n(*rng);
+  return a * a.transpose() + 0.1 * Eigen::MatrixXd::Identity(d, d);
+}
+
+TEST(GateTest, NisMatchesDenseInnovationCovariance) {
+  std::mt19937_64 rng(7);
+  std::normal_distribution<double> n(0.0, 1.0);
+  for (int trial = 0; trial < 20; ++trial) {
+    const int m = 1 + trial % 2, d = 4 + trial % 5;
+    const Eigen::MatrixXd P = RandomSpd(d, &rng);
+    Eigen::MatrixXd J(m, d);
+    Eigen::VectorXd r(m);
+    for (int i = 0; i < m * d; ++i) J.data()[i] = n(rng);
+    for (int i = 0; i < m; ++i) r[i] = 3.0 * n(rng);
+    const Eigen::MatrixXd S =
+        J * P * J.transpose() + Eigen::MatrixXd::Identity(m, m);
+    const double expected = r.dot(S.inverse() * r);
+    const GateTest test = TestGate(r, J, P, 5.0);
+    EXPECT_NEAR(test.nis, expected, 1e-10 * expected);
+    EXPECT_EQ(test.passed, expected <= 5.0);
+    EXPECT_EQ(test.threshold, 5.0);
+    // Square-root information: U^T U = P^-1, U upper triangular.
+    const Eigen::MatrixXd info = P.inverse();
+    const Eigen::MatrixXd U = info.llt().matrixU();
+    const GateTest sqrt_test = TestGateSqrtInformation(r, J, U, 5.0);
+    EXPECT_NEAR(sqrt_test.nis, expected, 1e-8 * expected);
+  }
+}
+
+TEST(GateTest, ThresholdIsTheChiSquareQuantileAndInfiniteWhenOff) {
+  // chi2 with 2 dof: P(x) = 1 - exp(-x / 2), so the p-quantile is -2 ln(1-p).
+  EXPECT_NEAR(GateThreshold(0.999, 2), -2.0 * std::log(0.001), 1e-9);
+  EXPECT_NEAR(GateThreshold(0.99, 1), 6.634896601, 1e-6);
+  EXPECT_TRUE(std::isinf(GateThreshold(0.0, 2)));
+  const GateTest off =
+      TestGate(Eigen::VectorXd::Constant(1, 1e6), Eigen::MatrixXd::Zero(1, 2),
+               Eigen::MatrixXd::Identity(2, 2), GateThreshold(0.0, 1));
+  EXPECT_TRUE(off.passed);
+}
+
+TEST(GateTest, NonFiniteResidualFails) {
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const GateTest test =
+      TestGate(Eigen::VectorXd::Constant(1, nan), Eigen::MatrixXd::Zero(1, 2),
+               Eigen::MatrixXd::Identity(2, 2), 10.0);
+  EXPECT_FALSE(test.passed);
+}
+
+constexpr char kGnssSetup[] = R"(
+state: cv
+motion: {q: 0.5}
+prior:
+  t: 0.0
+  mean: [0, 0, 5, 2]
+  std: [2, 2, 1, 1]
+sensors:
+  gnss:
+    type: gnss_position
+    std: [1.0, 1.0]
+    gate: 0.999
+)";
+
+Setup Parse(const char* yaml) {
+  Setup setup;
+  const Status s = ParseSetup(yaml, "setup.yaml", &setup);
+  EXPECT_TRUE(s.ok()) << s.message();
+  return setup;
+}
+
+std::vector<Measurement> Simulated(const Setup& setup, double duration,
+                                   uint64_t seed) {
+  Simulation sim;
+  const Status s = Simulate(setup, duration, seed, &sim);
+  EXPECT_TRUE(s.ok()) << s.message();
+  for (size_t i = 0; i < sim.rows.size(); ++i) {
+    sim.rows[i].line = static_cast<int>(i) + 2;  // as if read from a file
+  }
+  return sim.rows;
+}
+
+TEST(FilterGate, GatesTheGrossErrorWithEveryInitialGuess) {
+  const fgs::Setup setup = Parse(kGnssSetup);
+  std::vector<Measurement> rows = Simulated(setup, 100.0, 3);
+  rows[50].y[0] += 30.0;  // 30 sigma
+  for (InitialGuess guess :
+       {InitialGuess::kPrior, InitialGuess::kFilter, InitialGuess::kSmoother}) {
+    FactorGraph graph;
+    ASSERT_TRUE(BuildFactorGraph(setup, rows, "log.csv", &graph).ok());
+    std::vector<GatedMeasurement> gated;
+    InitializeStates(guess, &graph, &gated);
+    ASSERT_EQ(gated.size(), 1u) << static_cast<int>(guess);
+    EXPECT_EQ(graph.measurements[gated[0].measurement].row, 50);
+    EXPECT_GT(gated[0].nis, gated[0].threshold);
+    EXPECT_NEAR(gated[0].threshold, -2.0 * std::log(0.001), 1e-9);
+    if (guess == InitialGuess::kPrior) {
+      // The filter ran for the gate only: every state is at the prior mean.
+      for (int k = 0; k < graph.num_states(); ++k) {
+        EXPECT_EQ(Eigen::Map<const Eigen::Vector4d>(graph.state(k)),
+                  setup.prior_mean);
+      }
+    }
+  }
+  // Without a gate nothing is gated.
+  fgs::Setup ungated = setup;
+  ungated.sensors[0].gate = 0.0;
+  FactorGraph graph;
+  ASSERT_TRUE(BuildFactorGraph(ungated, rows, "log.csv", &graph).ok());
+  std::vector<GatedMeasurement> gated;
+  InitializeStates(InitialGuess::kSmoother, &graph, &gated);
+  EXPECT_TRUE(gated.empty());
+}
+
+TEST(FilterGate, SmootherRemovesReportsAndIgnoresGatedRows) {
+  const fgs::Setup setup = Parse(kGnssSetup);
+  const std::vector<Measurement> clean = Simulated(setup, 100.0, 4);
+  std::vector<Measurement> a = clean, b = clean;
+  a[20].y[1] += 25.0;
+  b[20].y[1] -= 40.0;
+  a[70].y[0] -= 25.0;
+  b[70].y[0] += 60.0;
+  SmootherResult ra, rb;
+  ASSERT_TRUE(SmoothLog(setup, a, "log.csv", SmootherOptions(), &ra).ok());
+  ASSERT_TRUE(SmoothLog(setup, b, "log.csv", SmootherOptions(), &rb).ok());
+  ASSERT_EQ(ra.gated.size(), 2u);
+  EXPECT_EQ(ra.gated[0].row, 20);
+  EXPECT_EQ(ra.gated[0].line, a[20].line);
+  EXPECT_EQ(ra.gated[1].row, 70);
+  EXPECT_EQ(ra.gated[0].sensor, 0);
+  ASSERT_EQ(ra.gated_per_sensor.size(), 1u);
+  EXPECT_EQ(ra.gated_per_sensor[0], 2);
+  // The gated rows carry nothing: whatever their values, the same answer.
+  ASSERT_EQ(rb.gated.size(), 2u);
+  ASSERT_EQ(ra.x.size(), rb.x.size());
+  for (size_t k = 0; k < ra.x.size(); ++k) {
+    EXPECT_EQ(ra.x[k], rb.x[k]) << k;
+    EXPECT_EQ(ra.P[k], rb.P[k]) << k;
+  }
+  // And the answer is the smoother's on the log without those rows (which
+  // has no states at their times: the cv motion over the merged interval is
+  // the composition of the two, so the other states agree).
+  std::vector<Measurement> without;
+  for (size_t i = 0; i < clean.size(); ++i) {
+    if (i != 20 && i != 70) without.push_back(clean[i]);
+  }
+  fgs::Setup ungated = setup;
+  ungated.sensors[0].gate = 0.0;
+  SmootherResult rw;
+  ASSERT_TRUE(
+      SmoothLog(ungated, without, "log.csv", SmootherOptions(), &rw).ok());
+  ASSERT_EQ(rw.x.size() + 2, ra.x.size());
+  size_t j = 0;
+  for (size_t k = 0; k < ra.x.size(); ++k) {
+    if (ra.t[k] != rw.t[j]) continue;
+    EXPECT_LT((ra.x[k] - rw.x[j]).norm(), 1e-6) << "t=" << ra.t[k];
+    EXPECT_LT((ra.P[k] - rw.P[j]).norm(), 1e-6) << "t=" << ra.t[k];
+    ++j;
+  }
+  EXPECT_EQ(j, rw.x.size());
+}
+
+// An integrated sensor (distance, a two-state factor since its previous
+// row): a gated row loses its own interval only; the next row still
+// measures from the gated row's time.
+constexpr char kOdometrySetup[] = R"(
+state: ct
+motion: {q_speed: 0.05, q_turn_rate: 0.002}
+prior:
+  t: 0.0
+  mean: [0, 0, 8, 0.5, 0.05]
+  std: [2, 2, 0.5, 0.1, 0.02]
+sensors:
+  gnss:
+    type: gnss_position
+    std: [2.0, 2.0]
+    rate: 1.0
+  wheel:
+    type: distance
+    std: [0.05]
+    rate: 5.0
+    gate: 0.999
+)";
+
+TEST(FilterGate, GatedDistanceRowLeavesTheNextIntervalIntact) {
+  const fgs::Setup setup = Parse(kOdometrySetup);
+  const std::vector<Measurement> clean = Simulated(setup, 60.0, 5);
+  const int wheel = setup.FindSensor("wheel");
+  // The 40th wheel row, and the next wheel row after it.
+  int bad = -1, next = -1, count = 0;
+  for (size_t i = 0; i < clean.size(); ++i) {
+    if (clean[i].sensor != wheel) continue;
+    if (bad >= 0 && next < 0) next = static_cast<int>(i);
+    if (++count == 40) bad = static_cast<int>(i);
+  }
+  ASSERT_GE(next, 0);
+  std::vector<Measurement> a = clean, b = clean;
+  a[bad].y[0] += 1.5;  // 30 sigma
+  b[bad].y[0] -= 3.0;
+  SmootherResult ra, rb, rc;
+  ASSERT_TRUE(SmoothLog(setup, a, "log.csv", SmootherOptions(), &ra).ok());
+  ASSERT_TRUE(SmoothLog(setup, b, "log.csv", SmootherOptions(), &rb).ok());
+  ASSERT_TRUE(SmoothLog(setup, clean, "log.csv", SmootherOptions(), &rc).ok());
+  ASSERT_EQ(ra.gated.size(), 1u);
+  EXPECT_EQ(ra.gated[0].row, bad);
+  ASSERT_EQ(rb.gated.size(), 1u);
+  EXPECT_TRUE(rc.gated.empty());
+  for (size_t k = 0; k < ra.x.size(); ++k) EXPECT_EQ(ra.x[k], rb.x[k]) << k;
+  // Had the next row's interval been moved back to the gated row's start,
+  // it would claim one interval's distance over two: the speed there would
+  // be off by half (4 m/s). It stays within a few sigma of the clean run.
+  for (size_t k = 0; k < ra.x.size(); ++k) {
+    EXPECT_LT(std::abs(ra.x[k][2] - rc.x[k][2]),
+              5.0 * std::sqrt(ra.P[k](2, 2)) + 1e-9)
+        << "t=" << ra.t[k];
+  }
+}
+
+}  // namespace
+}  // namespace fgs
