@@ -71,6 +71,7 @@ Status Run() {
   }
   options.max_iterations = FLAGS_max_iterations;
   options.source = FLAGS_log;
+  options.cpu_latency = true;
 
   Setup setup;
   FGS_RETURN_IF_ERROR(LoadSetup(FLAGS_setup, &setup));
@@ -114,9 +115,13 @@ Status Run() {
             << c.unconverged_steps << " steps at the iteration limit); "
             << c.rows_dropped << " rows dropped as older than the window, "
             << c.rows_gated << " gated\n";
+  const LatencyHistogram& cpu = window.cpu_latency();
   std::cout << "per-step latency: median " << l.Quantile(0.5) * 1e6
             << " us, p99 " << l.Quantile(0.99) * 1e6 << " us, max "
-            << l.max() * 1e6 << " us\n";
+            << l.max() * 1e6 << " us (thread CPU time: median "
+            << cpu.Quantile(0.5) * 1e6 << " us, p99 "
+            << cpu.Quantile(0.99) * 1e6 << " us, max " << cpu.max() * 1e6
+            << " us)\n";
   std::cout << "wrote " << out.rows() << " filtered estimates to " << FLAGS_out;
   if (lagged_ptr != nullptr) {
     std::cout << " and " << lagged.rows() << " lagged estimates to "

@@ -1,5 +1,7 @@
 #include "solver/sliding_window.h"
 
+#include <time.h>
+
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -28,6 +30,13 @@ using Clock = std::chrono::steady_clock;
 
 double SecondsSince(Clock::time_point start) {
   return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+double ThreadCpuSeconds() {
+  timespec ts;
+  clock_gettime(CLOCK_THREAD_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) +
+         1e-9 * static_cast<double>(ts.tv_nsec);
 }
 
 // A parameter block of the window.
@@ -186,7 +195,9 @@ struct SlidingWindow::Impl {
   Impl(const Setup& s, const WindowOptions& o);
 
   Status Push(const Measurement& m);
+  Status PushRow(const Measurement& m);
   Status Process();
+  Status ProcessStep();
   Status WindowEstimates(std::vector<WindowEstimate>* estimates);
 
   // Push's parts.
@@ -258,7 +269,9 @@ struct SlidingWindow::Impl {
   WindowEstimate newest;
   WindowCounters counters;
   LatencyHistogram latency;
+  LatencyHistogram cpu_latency;
   double push_seconds = 0.0;  // since the last Process
+  double push_cpu_seconds = 0.0;
   int drop_warnings = 0;
 
   // Linearisation scratch.
@@ -514,6 +527,13 @@ void SlidingWindow::Impl::Drop(const Measurement& m, const std::string& why) {
 bool SlidingWindow::Impl::PassesGate(const Measurement&) { return true; }
 
 Status SlidingWindow::Impl::Push(const Measurement& m) {
+  const double cpu_start = options.cpu_latency ? ThreadCpuSeconds() : 0.0;
+  const Status status = PushRow(m);
+  if (options.cpu_latency) push_cpu_seconds += ThreadCpuSeconds() - cpu_start;
+  return status;
+}
+
+Status SlidingWindow::Impl::PushRow(const Measurement& m) {
   const Clock::time_point start = Clock::now();
   ++counters.rows_pushed;
   if (m.sensor < 0 || m.sensor >= static_cast<int>(setup.sensors.size()) ||
@@ -1034,6 +1054,16 @@ Status SlidingWindow::Impl::Process() {
   filtered.clear();
   departed.clear();
   if (!dirty) return Status::Ok();
+  const double cpu_start = options.cpu_latency ? ThreadCpuSeconds() : 0.0;
+  const Status status = ProcessStep();
+  if (status.ok() && options.cpu_latency) {
+    cpu_latency.Add(push_cpu_seconds + ThreadCpuSeconds() - cpu_start);
+  }
+  push_cpu_seconds = 0.0;
+  return status;
+}
+
+Status SlidingWindow::Impl::ProcessStep() {
   const Clock::time_point start = Clock::now();
   const int num = static_cast<int>(states.size());
   const double newest_t = states.back()->t;
@@ -1201,6 +1231,9 @@ const WindowCounters& SlidingWindow::counters() const {
 }
 const LatencyHistogram& SlidingWindow::latency() const {
   return impl_->latency;
+}
+const LatencyHistogram& SlidingWindow::cpu_latency() const {
+  return impl_->cpu_latency;
 }
 
 }  // namespace fgs

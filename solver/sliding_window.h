@@ -82,6 +82,10 @@ struct WindowOptions {
   std::string source = "log";
   // Log a warning for each dropped row (the first 100; then count only).
   bool warn_dropped = true;
+  // Also record each step's thread CPU time (cpu_latency()): on a shared
+  // machine the wall-clock latency includes the time the thread waited for
+  // a core. Each clock read costs about 0.4 us, so it is off by default.
+  bool cpu_latency = false;
 };
 
 // An error if the options are out of range.
@@ -149,8 +153,10 @@ class SlidingWindow {
   int num_states() const;  // in the window
 
   const WindowCounters& counters() const;
-  // Per step: the Push() calls since the previous Process() and Process().
+  // Per step: the Push() calls since the previous Process() and Process(),
+  // wall clock; and their thread CPU time, if options.cpu_latency.
   const LatencyHistogram& latency() const;
+  const LatencyHistogram& cpu_latency() const;
 
  private:
   struct Impl;
