@@ -74,10 +74,21 @@ int main(int argc, char** argv) {
             << " rows in " << result.summary.iterations.size() - 1
             << " iterations (" << (result.converged ? "converged" : "NOT converged")
             << "), final cost " << result.final_cost << "\n";
+  // Gated rows per sensor, with the log lines of the first few.
   for (size_t i = 0; i < result.gated_per_sensor.size(); ++i) {
     if (result.gated_per_sensor[i] == 0) continue;
     std::cout << "gated " << result.gated_per_sensor[i] << " rows of sensor "
-              << setup.sensors[i].name << "\n";
+              << setup.sensors[i].name << " (lines";
+    int listed = 0;
+    for (const auto& g : result.gated) {
+      if (g.sensor != static_cast<int>(i)) continue;
+      if (listed++ == 10) {
+        std::cout << " ...";
+        break;
+      }
+      std::cout << (listed > 1 ? ", " : " ") << g.line;
+    }
+    std::cout << ")\n";
   }
   for (const fgs::ParameterEstimate& p : result.parameters) {
     if (p.t != result.t.front()) continue;  // random walks: see --biases_out

@@ -9,6 +9,7 @@
 #include "problems/output_file.h"
 #include "solver/block_matrix.h"
 #include "solver/block_qr.h"
+#include "solver/determinacy.h"
 #include "solver/gating.h"
 #include "solver/linearization.h"
 
@@ -160,41 +161,59 @@ Status SolveGraph(const SmootherOptions& options, FactorGraph* graph,
 
 namespace {
 
-// A solver fault, named: "log: fault", or "log:line: ..." for the first row
-// whose cost is not finite at the current point (the prior's or a motion
-// cost is named likewise).
-Status NameFault(const Status& fault, FactorGraph& graph,
+// A solver fault, named: "log: fault". If the fault is a cost that is not
+// finite, the first row whose cost is not finite is named by its line:
+// looked for first at the graph's starting point (every state at the prior's
+// mean: a row whose cost overflows there is absurd, e.g. a value of 1e308,
+// and the filter has spread its damage to every state since), then at the
+// current estimate; the prior's or a motion cost is named likewise.
+Status NameFault(const Status& fault, bool not_finite, const Setup& setup,
                  const std::vector<Measurement>& rows,
-                 const std::string& log_path) {
-  ceres::Problem& problem = *graph.problem;
+                 const std::string& log_path, FactorGraph& graph) {
+  if (!not_finite) return Status::AtLine(log_path, 0, fault.message());
   std::vector<double> r;
-  auto finite = [&](ceres::ResidualBlockId id) {
-    r.resize(problem.GetCostFunctionForResidualBlock(id)->num_residuals());
-    double cost = 0.0;
-    return problem.EvaluateResidualBlock(id, /*apply_loss_function=*/true,
-                                         &cost, r.data(), nullptr) &&
-           std::isfinite(cost);
+  auto scan = [&](FactorGraph& g, const std::string& where, Status* named) {
+    ceres::Problem& problem = *g.problem;
+    auto finite = [&](ceres::ResidualBlockId id) {
+      r.resize(problem.GetCostFunctionForResidualBlock(id)->num_residuals());
+      double cost = 0.0;
+      return problem.EvaluateResidualBlock(id, /*apply_loss_function=*/true,
+                                           &cost, r.data(), nullptr) &&
+             std::isfinite(cost);
+    };
+    for (const MeasurementEntry& m : g.measurements) {
+      if (finite(m.id)) continue;
+      *named = Status::AtLine(log_path, rows[m.row].line,
+                              "the cost of this row (sensor '" +
+                                  g.sensors[m.sensor].name +
+                                  "') is not finite " + where + " (" +
+                                  fault.message() + ")");
+      return true;
+    }
+    if (g.prior != nullptr && !finite(g.prior)) {
+      *named = Status::AtLine(log_path, 0,
+                              "the prior's cost is not finite " + where +
+                                  " (" + fault.message() + ")");
+      return true;
+    }
+    for (size_t k = 0; k < g.motion.size(); ++k) {
+      if (finite(g.motion[k])) continue;
+      *named = Status::AtLine(
+          log_path, 0,
+          "the motion cost from t=" + FormatDouble(g.times[k]) + " to t=" +
+              FormatDouble(g.times[k + 1]) + " is not finite " + where +
+              " (" + fault.message() + ")");
+      return true;
+    }
+    return false;
   };
-  for (const MeasurementEntry& m : graph.measurements) {
-    if (finite(m.id)) continue;
-    return Status::AtLine(
-        log_path, rows[m.row].line,
-        "the cost of this row (sensor '" + graph.sensors[m.sensor].name +
-            "') is not finite at the estimate: " + fault.message());
+  Status named;
+  FactorGraph start;
+  if (BuildFactorGraph(setup, rows, log_path, &start).ok() &&
+      scan(start, "at the prior's mean", &named)) {
+    return named;
   }
-  if (graph.prior != nullptr && !finite(graph.prior)) {
-    return Status::AtLine(
-        log_path, 0,
-        "the prior's cost is not finite at the estimate: " + fault.message());
-  }
-  for (size_t k = 0; k < graph.motion.size(); ++k) {
-    if (finite(graph.motion[k])) continue;
-    return Status::AtLine(
-        log_path, 0,
-        "the motion cost from t=" + FormatDouble(graph.times[k]) +
-            " to t=" + FormatDouble(graph.times[k + 1]) +
-            " is not finite at the estimate: " + fault.message());
-  }
+  if (scan(graph, "at the estimate", &named)) return named;
   return Status::AtLine(log_path, 0, fault.message());
 }
 
@@ -235,7 +254,12 @@ Status SmoothLog(const Setup& setup, const std::vector<Measurement>& rows,
   // Solver and covariance faults name the log (and a row whose cost is not
   // finite).
   auto named = [&](const Status& s) {
-    return s.ok() ? s : NameFault(s, graph, rows, log_path);
+    if (s.ok()) return s;
+    const bool not_finite =
+        !std::isfinite(result->summary.final_cost) ||
+        result->summary.termination_type == ceres::FAILURE ||
+        s.message().find("not finite") != std::string::npos;
+    return NameFault(s, not_finite, setup, rows, log_path, graph);
   };
   // With covariances, Ceres hands over to the square-root Gauss-Newton
   // passes once its steps are Gauss-Newton steps (see SolveGraph).
@@ -266,6 +290,10 @@ Status SmoothLog(const Setup& setup, const std::vector<Measurement>& rows,
       FGS_RETURN_IF_ERROR(named(PolishAndComputeCovariances(
           blocks, &graph, &covs, &result->final_cost, &settled)));
     }
+    // A parameter without a prior that only the first state's prior pins is
+    // reported, not estimated (solver/determinacy.h).
+    FGS_RETURN_IF_ERROR(
+        named(CheckDeterminedByData(setup, blocks, covs, &graph)));
   }
 
   const int n = graph.dim;
