@@ -802,6 +802,9 @@ Status SlidingWindow::Impl::Factorize(WindowQr* out, const Ordering& o,
                                       int num_marginalized, double t_limit) {
   const int keep =
       out->Begin(o.keys, o.sizes, dropped, first_dirty, num_marginalized);
+  if (out == &qr) {
+    counters.eliminations += static_cast<int64_t>(o.blocks.size()) - keep;
+  }
   for (const auto& f : factors) {
     if (f->t > t_limit || f->lin.free.empty()) continue;
     int first = std::numeric_limits<int>::max();
@@ -1094,23 +1097,32 @@ Status SlidingWindow::Impl::ProcessStep() {
     }
   }
   std::sort(leaving.begin(), leaving.end(), TimeOrder);
-  // The elimination order: the leaving blocks, the rest by time, then the
-  // constant biases and scales.
+  // The elimination order: the leaving blocks; the window's states, each
+  // followed by the random-walk bias states at its time; the blocks that
+  // outlive the window (pending interval starts, each chain's newest bias
+  // state) and the constant biases and scales, as a border. With the border
+  // last, the order of the blocks that stay does not change from one step to
+  // the next, so the previous step's eliminations can be kept.
   main.blocks = leaving;
-  std::vector<Block*> rest;
+  std::vector<Block*> in_window, border;
   auto is_leaving = [&](const Block* b) {
     return std::find(leaving.begin(), leaving.end(), b) != leaving.end();
   };
   for (auto& s : states) {
-    if (!is_leaving(s.get())) rest.push_back(s.get());
+    if (is_leaving(s.get())) continue;
+    (s->t >= window_start ? in_window : border).push_back(s.get());
   }
   for (SensorState& ss : sensors) {
     for (auto& w : ss.walk) {
-      if (!is_leaving(w.get())) rest.push_back(w.get());
+      if (is_leaving(w.get())) continue;
+      const bool inside = w->state != nullptr && w->state->t >= window_start;
+      (inside ? in_window : border).push_back(w.get());
     }
   }
-  std::sort(rest.begin(), rest.end(), TimeOrder);
-  main.blocks.insert(main.blocks.end(), rest.begin(), rest.end());
+  std::sort(in_window.begin(), in_window.end(), TimeOrder);
+  std::sort(border.begin(), border.end(), TimeOrder);
+  main.blocks.insert(main.blocks.end(), in_window.begin(), in_window.end());
+  main.blocks.insert(main.blocks.end(), border.begin(), border.end());
   for (SensorState& ss : sensors) {
     for (Block* c : {ss.bias.get(), ss.scale.get()}) {
       if (c != nullptr && !c->fixed) main.blocks.push_back(c);

@@ -98,13 +98,16 @@ struct WindowEstimate {
 };
 
 struct WindowCounters {
-  int64_t rows_pushed = 0;        // Push() calls
-  int64_t rows_used = 0;          // rows that became factors
-  int64_t rows_dropped = 0;       // older than the window: dropped
-  int64_t rows_gated = 0;         // rejected by their sensor's gate (hook)
-  int64_t steps = 0;              // Process() calls that solved
-  int64_t iterations = 0;         // factorisations of the window
-  int64_t relinearizations = 0;   // factors relinearised
+  int64_t rows_pushed = 0;       // Push() calls
+  int64_t rows_used = 0;         // rows that became factors
+  int64_t rows_dropped = 0;      // older than the window: dropped
+  int64_t rows_gated = 0;        // rejected by their sensor's gate (hook)
+  int64_t steps = 0;             // Process() calls that solved
+  int64_t iterations = 0;        // factorisations of the window
+  int64_t relinearizations = 0;  // factors relinearised
+  // Block eliminations done by the window's factorisations (the others
+  // were kept from the previous factorisation).
+  int64_t eliminations = 0;
   int64_t unconverged_steps = 0;  // stopped at max_iterations
   int64_t states_marginalized = 0;
 };
