@@ -298,10 +298,9 @@ Status BuildFactorGraph(const Setup& setup,
   }
 
   // Measurements.
-  std::vector<ceres::LossFunction*> losses(setup.sensors.size());
-  for (size_t s = 0; s < setup.sensors.size(); ++s) {
-    losses[s] = MakeLoss(setup.sensors[s].loss);
-  }
+  // Each sensor's loss is made at its first row, so that the problem owns
+  // every loss made, also when a row below is an error.
+  std::vector<ceres::LossFunction*> losses(setup.sensors.size(), nullptr);
   std::vector<int> last_state(setup.sensors.size(), 0);  // integrated types
   std::vector<int> walk_index(setup.sensors.size(), -1);
   graph->measurements.clear();
@@ -340,12 +339,11 @@ Status BuildFactorGraph(const Setup& setup,
     if (b.has_scale) e.blocks.push_back(b.scale_block());
     ceres::CostFunction* cost = MakeMeasurementCost(setup, m, dt);
     e.cost = cost;
+    if (losses[m.sensor] == nullptr) {
+      losses[m.sensor] = MakeLoss(spec.loss);
+    }
     e.id = problem.AddResidualBlock(cost, losses[m.sensor], e.blocks);
     graph->measurements.push_back(std::move(e));
-  }
-  // Sensors without rows leave their loss unused.
-  for (size_t s = 0; s < losses.size(); ++s) {
-    if (rows_per_sensor[s] == 0) delete losses[s];
   }
   return Status::Ok();
 }
