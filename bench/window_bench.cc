@@ -107,7 +107,7 @@ void WindowStep(benchmark::State& state, const std::string& scenario,
   state.counters["cpu_median_us"] = quantile(cpu_seconds, 0.5);
   state.counters["cpu_p99_us"] = quantile(cpu_seconds, 0.99);
   state.counters["cpu_max_us"] = quantile(cpu_seconds, 1.0);
-  state.counters["iters_per_step"] =
+  state.counters["factorizations_per_step"] =
       static_cast<double>(window->counters().iterations) /
       std::max<int64_t>(1, window->counters().steps);
 }

@@ -331,14 +331,35 @@ Problem OdometryProblem() {
   return p;
 }
 
+// Radar and gnss with robust losses, and a few gross errors for them to act
+// on.
+Problem RobustProblem() {
+  Problem p;
+  const Status s = ParseSetup(
+      "state: cv\nmotion: {q: 0.2}\n"
+      "prior: {t: 0, mean: [40, -30, -2, 3], std: [5, 5, 2, 2]}\n"
+      "sensors:\n"
+      "  radar: {type: range_bearing, std: [0.5, 0.01], rate: 2, loss: "
+      "{type: huber, scale: 2.0}}\n"
+      "  gnss: {type: gnss_position, std: [1.5, 1.5], rate: 1, loss: {type: "
+      "cauchy, scale: 3.0}}\n",
+      "robust.yaml", &p.setup);
+  EXPECT_TRUE(s.ok()) << s.message();
+  return p;
+}
+
 TEST(SlidingWindow, NonlinearWholeWindowMatchesBatchWithRowsOutOfOrder) {
   std::vector<std::pair<std::string, Problem>> problems = {
       {"radar", LoadScenario("radar")},
       {"turn", LoadScenario("turn")},
-      {"odometry", OdometryProblem()}};
+      {"odometry", OdometryProblem()},
+      {"robust", RobustProblem()}};
   for (auto& [name, p] : problems) {
     Simulation sim;
     ASSERT_TRUE(Simulate(p.setup, 10.0, 7, &sim).ok());
+    if (name == "robust") {
+      for (size_t i = 3; i < sim.rows.size(); i += 7) sim.rows[i].y[0] += 25.0;
+    }
     for (bool shuffle : {false, true}) {
       p.rows = shuffle ? ShuffleLocally(sim.rows, 5) : sim.rows;
       WindowOptions o = Count(100000);
