@@ -239,6 +239,7 @@ struct SlidingWindow::Impl {
 
   Setup setup;
   WindowOptions options;
+  Status options_status;
   int n = 0;  // state dimension
   std::vector<bool> state_angles;
 
@@ -286,8 +287,8 @@ struct SlidingWindow::Impl {
 };
 
 SlidingWindow::Impl::Impl(const Setup& s, const WindowOptions& o)
-    : setup(s), options(o) {
-  CHECK(ValidateWindowOptions(options).ok());
+    : setup(s), options(o), options_status(ValidateWindowOptions(o)) {
+  if (!options_status.ok()) options.states = 1;  // every call reports it
   n = setup.state_dim();
   state_angles = StateAngles(setup.state);
   auto first =
@@ -527,6 +528,7 @@ void SlidingWindow::Impl::Drop(const Measurement& m, const std::string& why) {
 bool SlidingWindow::Impl::PassesGate(const Measurement&) { return true; }
 
 Status SlidingWindow::Impl::Push(const Measurement& m) {
+  FGS_RETURN_IF_ERROR(options_status);
   const double cpu_start = options.cpu_latency ? ThreadCpuSeconds() : 0.0;
   const Status status = PushRow(m);
   if (options.cpu_latency) push_cpu_seconds += ThreadCpuSeconds() - cpu_start;
@@ -1056,6 +1058,7 @@ void SlidingWindow::Impl::Marginalize(const std::vector<Block*>& leaving) {
 Status SlidingWindow::Impl::Process() {
   filtered.clear();
   departed.clear();
+  FGS_RETURN_IF_ERROR(options_status);
   if (!dirty) return Status::Ok();
   const double cpu_start = options.cpu_latency ? ThreadCpuSeconds() : 0.0;
   const Status status = ProcessStep();
@@ -1175,6 +1178,7 @@ Status SlidingWindow::Impl::ProcessStep() {
 Status SlidingWindow::Impl::WindowEstimates(
     std::vector<WindowEstimate>* estimates) {
   estimates->clear();
+  FGS_RETURN_IF_ERROR(options_status);
   Ordering all;
   for (auto& s : states) all.blocks.push_back(s.get());
   for (SensorState& ss : sensors) {

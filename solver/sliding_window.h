@@ -114,7 +114,8 @@ struct WindowCounters {
 
 class SlidingWindow {
  public:
-  // The setup must have been validated (LoadSetup / ParseSetup).
+  // The setup must have been validated (LoadSetup / ParseSetup). Invalid
+  // options (ValidateWindowOptions) make every Push and Process fail.
   SlidingWindow(const Setup& setup, const WindowOptions& options);
   ~SlidingWindow();
   SlidingWindow(const SlidingWindow&) = delete;

@@ -573,6 +573,9 @@ TEST(SlidingWindow, InputFaultsNameTheLine) {
   WindowOptions both = Count(3);
   both.lag = 1.0;
   EXPECT_FALSE(ValidateWindowOptions(both).ok());
+  SlidingWindow invalid(p.setup, both);
+  EXPECT_FALSE(invalid.Push(p.rows[0]).ok());
+  EXPECT_FALSE(invalid.Process().ok());
 }
 
 TEST(SlidingWindow, CeresSolverAgreesWithSquareRoot) {
