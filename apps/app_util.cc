@@ -13,29 +13,31 @@ namespace fgs {
 namespace {
 std::string program_name = "fgs";
 
-// glog output (fgs' own warnings, and Ceres' when an evaluation fails) is
-// held back until the program ends: after a success it is printed, one
-// "<program>: warning: ..." line per message; after a failure Fail() drops
-// it, so that an error is always exactly one line on stderr. With --v=1 or
-// more, glog prints everything to stderr as it comes instead.
+// glog output: INFO lines (progress) go to stderr as they come, as glog
+// prints them. Warnings and errors (fgs' own, and Ceres' when an evaluation
+// fails) are held back until the program ends: after a success they are
+// printed; after a failure Fail() drops them, so that a bad input gets
+// exactly one line on stderr. With --v=1 or more, glog prints everything to
+// stderr as it comes instead.
 class DeferredLog : public google::LogSink {
  public:
   void send(google::LogSeverity severity, const char* /*full_filename*/,
-            const char* /*base_filename*/, int /*line*/,
-            const google::LogMessageTime& /*time*/, const char* message,
+            const char* base_filename, int line,
+            const google::LogMessageTime& time, const char* message,
             size_t length) override {
+    const std::string text = ToString(severity, base_filename, line, time,
+                                      message, length);
     std::lock_guard<std::mutex> lock(mutex_);
+    if (severity < google::GLOG_WARNING) {
+      std::cerr << text << std::endl;
+      return;
+    }
     if (dropped_) return;
     if (lines_.size() >= kMaxLines) {
       ++skipped_;
       return;
     }
-    std::string text(message, length);
-    for (char& c : text) {
-      if (c == '\n' || c == '\r') c = ' ';
-    }
-    lines_.push_back(
-        (severity >= google::GLOG_WARNING ? "warning: " : "") + text);
+    lines_.push_back(text);
   }
   void Drop() {
     std::lock_guard<std::mutex> lock(mutex_);
@@ -44,19 +46,17 @@ class DeferredLog : public google::LogSink {
   }
   void Flush() {
     std::lock_guard<std::mutex> lock(mutex_);
-    for (const std::string& line : lines_) {
-      std::cerr << program_name << ": " << line << "\n";
-    }
+    for (const std::string& line : lines_) std::cerr << line << "\n";
     if (skipped_ > 0) {
-      std::cerr << program_name << ": warning: " << skipped_
-                << " more log messages not shown\n";
+      std::cerr << program_name << ": " << skipped_
+                << " more warnings not shown\n";
     }
     lines_.clear();
     std::cerr.flush();
   }
 
  private:
-  static constexpr size_t kMaxLines = 100;
+  static constexpr size_t kMaxLines = 1000;
   std::mutex mutex_;
   std::vector<std::string> lines_;
   size_t skipped_ = 0;

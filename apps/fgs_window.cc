@@ -7,6 +7,7 @@
 #include "apps/app_util.h"
 #include "gflags/gflags.h"
 #include "problems/log.h"
+#include "problems/output_file.h"
 #include "problems/setup.h"
 #include "solver/sliding_window.h"
 #include "solver/window_output.h"
@@ -93,8 +94,19 @@ Status Run() {
   };
   Measurement m;
   int64_t rows = 0;
+  double previous_t = setup.prior_t;
   while (reader.Next(&m)) {
     ++rows;
+    // As ReadLog checks sorted rows (problems/log.cc): distinct times closer
+    // than 1e-9 s are rounding noise, whose motion noise underflows.
+    if (m.t != previous_t && std::abs(m.t - previous_t) < 1e-9) {
+      return Status::AtLine(
+          FLAGS_log, m.line,
+          "time " + FormatDouble(m.t) + " is within 1e-9 s of the previous "
+          "row's (or the prior's) time but not equal (distinct times must be "
+          "at least 1e-9 s apart; give simultaneous rows the same time)");
+    }
+    previous_t = m.t;
     // A later time completes the times before it.
     if (m.t > window.newest_time()) FGS_RETURN_IF_ERROR(process());
     FGS_RETURN_IF_ERROR(window.Push(m));

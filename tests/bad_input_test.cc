@@ -12,6 +12,7 @@
 #include <algorithm>
 #include <cmath>
 #include <filesystem>
+#include <iostream>
 #include <map>
 #include <set>
 #include <string>
@@ -49,6 +50,9 @@ constexpr char kLog[] =
     "1,gnss,5.1,2.2\n"
     "2,gnss,10.3,3.9\n"
     "3,gnss,15.2,6.1\n";
+// What fgs_calibrate needs: a constant bias without a value.
+const std::string kCalibrationSetup =
+    std::string(kSetup) + "    bias: {model: constant, prior_std: [5, 5]}\n";
 constexpr char kTruth[] =
     "t,x1,x2,x3,x4\n"
     "1,5,2,5,2\n"
@@ -427,6 +431,81 @@ std::vector<BadInput> Cases() {
                0,
                "more than 5e7",
                sim_out});
+  // fgs_window (rows in file order, streamed) and fgs_calibrate: run when
+  // they are built.
+  const std::vector<std::string> window_out = {"out.csv", "lagged.csv"};
+  const std::string wi =
+      "--setup={dir}/setup.yaml --log={dir}/log.csv --out={dir}/out.csv "
+      "--lagged_out={dir}/lagged.csv";
+  auto window_case = [&](std::string name,
+                         std::map<std::string, std::string> files,
+                         std::string file, int line, std::string fault,
+                         std::string extra = " --window=3") {
+    return BadInput{std::move(name),  "fgs_window",    std::move(files),
+                    wi + extra,       std::move(file), line,
+                    std::move(fault), window_out};
+  };
+  c.push_back(window_case("WindowLogMalformedNumber",
+                          {{"log.csv", ReplaceLine(l, 3, "2,gnss,10.3x,3.9")}},
+                          "log.csv", 3, "'10.3x' is not a finite number"));
+  c.push_back(window_case("WindowLogUnknownSensor",
+                          {{"log.csv", ReplaceLine(l, 4, "3,radar,1,2")}},
+                          "log.csv", 4, "unknown sensor 'radar'"));
+  c.push_back(window_case("WindowLogBeforePriorTime",
+                          {{"log.csv", ReplaceLine(l, 3, "-1,gnss,10.3,3.9")}},
+                          "log.csv", 3, "before the prior's time"));
+  c.push_back(window_case("WindowLogDuplicateRow",
+                          {{"log.csv", ReplaceLine(l, 3, "1,gnss,5.1,2.2")}},
+                          "log.csv", 3, "duplicate of line 2"));
+  c.push_back(window_case(
+      "WindowLogTimesTooClose",
+      {{"log.csv", ReplaceLine(l, 3, "1.0000000000000002,gnss,10.3,3.9")}},
+      "log.csv", 3, "at least 1e-9 s apart"));
+  c.push_back(window_case("WindowLogHeaderOnly",
+                          {{"log.csv", "t,sensor,y1,y2\n"}}, "log.csv", 0,
+                          "no rows"));
+  c.push_back(window_case(
+      "WindowSetupNonSpdR",
+      {{"setup.yaml", ReplaceLine(s, 10, "    R: [[1, 2], [2, 1]]")}},
+      "setup.yaml", 10, "not symmetric positive definite"));
+  c.push_back(window_case("WindowBothWindowAndLag", {}, "", 0,
+                          "exactly one of --window", " --window=3 --lag=2"));
+  c.push_back(window_case("WindowZeroStates", {}, "", 0,
+                          "--window must be at least 1", " --window=0"));
+  c.push_back(window_case("WindowNegativeLag", {}, "", 0, "--lag must be",
+                          " --lag=-1"));
+  const std::string ca =
+      "--setup={dir}/cal_setup.yaml --logs={dir}/log.csv "
+      "--out={dir}/calibrated.yaml";
+  auto calibrate_case =
+      [&](std::string name, std::map<std::string, std::string> files,
+          std::string file, int line, std::string fault, std::string args) {
+        return BadInput{std::move(name),  "fgs_calibrate",    std::move(files),
+                        std::move(args),  std::move(file),    line,
+                        std::move(fault), {"calibrated.yaml"}};
+      };
+  c.push_back(
+      calibrate_case("CalibrateLogMalformedNumber",
+                     {{"log.csv", ReplaceLine(l, 3, "2,gnss,10.3x,3.9")}},
+                     "log.csv", 3, "'10.3x' is not a finite number", ca));
+  c.push_back(calibrate_case(
+      "CalibrateSetupNegativeStd",
+      {{"cal_setup.yaml",
+        ReplaceLine(kCalibrationSetup, 6, "  std: [2, -2, 1, 1]")}},
+      "cal_setup.yaml", 6, "std must be positive", ca));
+  c.push_back(calibrate_case("CalibrateTruthNotIncreasing",
+                             {{"truth.csv", "t,x1,x2\n2,10,4\n1,5,2\n"}},
+                             "truth.csv", 3, "times must increase",
+                             ca + " --truths={dir}/truth.csv"));
+  c.push_back(calibrate_case("CalibrateMissingLog", {}, "missing.csv", 0,
+                             "cannot open", ca + " --logs={dir}/missing.csv"));
+  c.push_back(calibrate_case(
+      "CalibrateTruthCountMismatch", {}, "", 0, "--truths names 1 file(s)",
+      ca + " --logs={dir}/log.csv,{dir}/log.csv --truths={dir}/truth.csv"));
+  c.push_back(calibrate_case("CalibrateEmptyLogName", {}, "", 0,
+                             "empty file name",
+                             ca + " --logs={dir}/log.csv,,{dir}/log.csv"));
+
   c.push_back(FlagCase("EvaluateMissingTruth", "fgs_evaluate",
                        "--estimates={dir}/est.csv", "--truth is required", {}));
   c.push_back(FlagCase("EvaluatePositionalArgument", "fgs_evaluate",
@@ -453,10 +532,12 @@ std::set<std::string> ListDir(const std::string& dir) {
 
 // Writes the default files and the case's own into dir.
 void WriteFiles(const BadInput& c, const std::string& dir) {
-  std::map<std::string, std::string> files = {{"setup.yaml", kSetup},
-                                              {"log.csv", kLog},
-                                              {"truth.csv", kTruth},
-                                              {"est.csv", Estimates()}};
+  std::map<std::string, std::string> files = {
+      {"setup.yaml", kSetup},
+      {"cal_setup.yaml", kCalibrationSetup},
+      {"log.csv", kLog},
+      {"truth.csv", kTruth},
+      {"est.csv", Estimates()}};
   for (const auto& [name, text] : c.files) files[name] = text;
   for (const auto& [name, text] : files) {
     if (text == kDirectory) {
@@ -471,6 +552,9 @@ class BadInputTest : public ::testing::TestWithParam<BadInput> {};
 
 TEST_P(BadInputTest, FailsWithOneLineNamingFileLineAndFault) {
   const BadInput& c = GetParam();
+  if (!FileExists(testing::BinaryDir() + "/" + c.program)) {
+    GTEST_SKIP() << c.program << " is not built";
+  }
   for (const bool earlier_outputs : {false, true}) {
     SCOPED_TRACE(earlier_outputs ? "with earlier output files"
                                  : "without earlier output files");
@@ -486,6 +570,14 @@ TEST_P(BadInputTest, FailsWithOneLineNamingFileLineAndFault) {
     const std::set<std::string> before = ListDir(dir);
 
     const testing::RunResult r = RunProgram(c.program, Expand(c.args, dir));
+    if (!earlier_outputs) {  // the catalogue of docs/errors.md comes from here
+      std::string message = r.err;
+      for (size_t p = message.find(dir); p != std::string::npos;
+           p = message.find(dir)) {
+        message.replace(p, dir.size(), "DIR");
+      }
+      std::cout << "[ message  ] " << c.name << ": " << message;
+    }
 
     EXPECT_NE(r.exit_code, 0) << r.err;
     EXPECT_LT(r.exit_code, 128) << "killed by a signal: " << r.err;
