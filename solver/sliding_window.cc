@@ -25,6 +25,7 @@ namespace {
 
 constexpr double kNoTime = -std::numeric_limits<double>::infinity();
 constexpr int kMaxDropWarnings = 100;
+constexpr double kMinTimeStep = 1e-9;  // as problems/log.cc
 
 using Clock = std::chrono::steady_clock;
 
@@ -617,6 +618,26 @@ Status SlidingWindow::Impl::PushRow(const Measurement& m) {
                 "' has already been marginalised there");
     push_seconds += SecondsSince(start);
     return Status::Ok();
+  }
+
+  // Distinct times closer than 1e-9 s are rounding noise, not two instants
+  // (the motion noise between them underflows); ReadLog rejects them too.
+  {
+    auto it = std::lower_bound(
+        states.begin() + first_main, states.end(), m.t,
+        [](const std::unique_ptr<Block>& s, double v) { return s->t < v; });
+    for (auto near : {it, it == states.begin() + first_main ? it : it - 1}) {
+      if (near == states.end() || (*near)->t == m.t) continue;
+      if (std::abs((*near)->t - m.t) < kMinTimeStep) {
+        return Status::AtLine(
+            options.source, m.line,
+            "time " + FormatDouble(m.t) + " is within 1e-9 s of the time " +
+                FormatDouble((*near)->t) +
+                " of a state in the window but not equal (distinct times "
+                "must be at least 1e-9 s apart; give simultaneous rows the "
+                "same time)");
+      }
+    }
   }
 
   Block* state = FindOrInsertState(m.t);

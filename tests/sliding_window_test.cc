@@ -569,6 +569,12 @@ TEST(SlidingWindow, InputFaultsNameTheLine) {
   s = window.Push(early);
   EXPECT_FALSE(s.ok());
   EXPECT_EQ(s.message().rfind("in.csv:9: time", 0), 0u) << s.message();
+  Measurement close = p.rows[0];
+  close.t += 1e-10;
+  close.line = 11;
+  s = window.Push(close);
+  EXPECT_FALSE(s.ok());
+  EXPECT_EQ(s.message().rfind("in.csv:11: time", 0), 0u) << s.message();
   EXPECT_FALSE(ValidateWindowOptions(WindowOptions()).ok());
   WindowOptions both = Count(3);
   both.lag = 1.0;
