@@ -1,6 +1,7 @@
 #include "apps/app_util.h"
 
 #include <cstdlib>
+#include <filesystem>
 #include <iostream>
 #include <mutex>
 #include <string>
@@ -137,6 +138,47 @@ Status RequireFlags(
   for (const auto& [name, value] : flags) {
     if (value.empty())
       return Status::Error("--" + name + " is required (see --help)");
+  }
+  return Status::Ok();
+}
+
+Status DistinctFiles(
+    const std::vector<std::pair<std::string, std::string>>& inputs,
+    const std::vector<std::pair<std::string, std::string>>& outputs) {
+  // The same file: the same path once resolved, or (hard links) the same
+  // inode of an existing file.
+  auto same = [](const std::string& a, const std::string& b) {
+    std::error_code error;
+    const auto ca = std::filesystem::weakly_canonical(a, error);
+    const auto cb = std::filesystem::weakly_canonical(b, error);
+    if (!error && ca == cb) return true;
+    return std::filesystem::equivalent(a, b, error) && !error;
+  };
+  for (size_t i = 0; i < outputs.size(); ++i) {
+    const auto& [name, path] = outputs[i];
+    if (path.empty()) continue;
+    for (const auto& [in_name, in_path] : inputs) {
+      if (in_path.empty()) continue;
+      // A list flag (--logs=a.csv,b.csv): each of its files.
+      size_t start = 0;
+      while (start <= in_path.size()) {
+        size_t end = in_path.find(',', start);
+        if (end == std::string::npos) end = in_path.size();
+        const std::string file = in_path.substr(start, end - start);
+        if (!file.empty() && same(path, file)) {
+          return Status::Error("--" + name + " is the same file as --" +
+                               in_name + " (" + file +
+                               "): it would be overwritten");
+        }
+        start = end + 1;
+      }
+    }
+    for (size_t j = 0; j < i; ++j) {
+      if (!outputs[j].second.empty() && same(path, outputs[j].second)) {
+        return Status::Error("--" + name + " and --" + outputs[j].first +
+                             " are the same file (" + path + ")");
+      }
+    }
   }
   return Status::Ok();
 }

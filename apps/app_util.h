@@ -23,6 +23,13 @@ Status RequireFlags(const std::vector<std::pair<std::string, std::string>>& flag
 // An error if any positional arguments remain.
 Status NoPositionalArguments(int argc, char** argv);
 
+// An error if an output (flag name, path; empty paths are skipped) is the
+// same file as an input or another output: --out=log.csv would replace the
+// log with the estimates.
+Status DistinctFiles(
+    const std::vector<std::pair<std::string, std::string>>& inputs,
+    const std::vector<std::pair<std::string, std::string>>& outputs);
+
 }  // namespace fgs
 
 #endif  // FGS_APPS_APP_UTIL_H_

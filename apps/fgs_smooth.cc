@@ -30,6 +30,10 @@ int main(int argc, char** argv) {
   using fgs::Fail;
   fgs::Status s = fgs::NoPositionalArguments(argc, argv);
   if (s.ok()) s = fgs::RequireFlags({{"setup", FLAGS_setup}, {"log", FLAGS_log}, {"out", FLAGS_out}});
+  if (s.ok()) {
+    s = fgs::DistinctFiles({{"setup", FLAGS_setup}, {"log", FLAGS_log}},
+                           {{"out", FLAGS_out}, {"biases_out", FLAGS_biases_out}});
+  }
   if (!s.ok()) return Fail(s);
   fgs::SmootherOptions options;
   if (FLAGS_initial_guess == "smoother") {

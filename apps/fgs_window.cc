@@ -44,6 +44,9 @@ Status WriteAll(const std::vector<WindowEstimate>& estimates,
 Status Run() {
   FGS_RETURN_IF_ERROR(RequireFlags(
       {{"setup", FLAGS_setup}, {"log", FLAGS_log}, {"out", FLAGS_out}}));
+  FGS_RETURN_IF_ERROR(
+      DistinctFiles({{"setup", FLAGS_setup}, {"log", FLAGS_log}},
+                    {{"out", FLAGS_out}, {"lagged_out", FLAGS_lagged_out}}));
   WindowOptions options;
   const bool by_count =
       !gflags::GetCommandLineFlagInfoOrDie("window").is_default;

@@ -409,6 +409,20 @@ std::vector<BadInput> Cases() {
   c.push_back(FlagCase("SmoothPositionalArgument", "fgs_smooth",
                        sm + " {dir}/log.csv", "unexpected argument",
                        smooth_out));
+  // --out=log.csv would replace the log with the estimates.
+  c.push_back(FlagCase("SmoothOutIsTheLog", "fgs_smooth",
+                       sm + " --out={dir}/log.csv",
+                       "--out is the same file as --log", {"biases.csv"}));
+  c.push_back(FlagCase("SmoothOutIsTheLogByAnotherPath", "fgs_smooth",
+                       sm + " --out={dir}/../" + "{base}/log.csv",
+                       "--out is the same file as --log", {"biases.csv"}));
+  c.push_back(FlagCase("SmoothTwoOutputsOneFile", "fgs_smooth",
+                       sm + " --biases_out={dir}/out.csv",
+                       "--biases_out and --out are the same file",
+                       {"out.csv"}));
+  c.push_back(FlagCase("SimulateLogIsTheSetup", "fgs_simulate",
+                       si + " --log={dir}/setup.yaml",
+                       "--log is the same file as --setup", {"sim_truth.csv"}));
   c.push_back(FlagCase("SimulateNegativeDuration", "fgs_simulate",
                        si + " --duration=-1", "--duration must be", sim_out));
   c.push_back(FlagCase("SimulateNanDuration", "fgs_simulate",
@@ -470,6 +484,9 @@ std::vector<BadInput> Cases() {
       "setup.yaml", 10, "not symmetric positive definite"));
   c.push_back(window_case("WindowBothWindowAndLag", {}, "", 0,
                           "exactly one of --window", " --window=3 --lag=2"));
+  c.push_back(window_case("WindowOutIsTheLog", {}, "", 0,
+                          "--lagged_out is the same file as --log",
+                          " --window=3 --lagged_out={dir}/log.csv"));
   c.push_back(window_case("WindowZeroStates", {}, "", 0,
                           "--window must be at least 1", " --window=0"));
   c.push_back(window_case("WindowNegativeLag", {}, "", 0, "--lag must be",
@@ -514,7 +531,13 @@ std::vector<BadInput> Cases() {
   return c;
 }
 
+// Replaces {dir} by the case's folder and {base} by its last component.
 std::string Expand(std::string text, const std::string& dir) {
+  const std::string base = dir.substr(dir.find_last_of('/') + 1);
+  for (size_t p = text.find("{base}"); p != std::string::npos;
+       p = text.find("{base}", p + base.size())) {
+    text.replace(p, 6, base);
+  }
   for (size_t p = text.find("{dir}"); p != std::string::npos;
        p = text.find("{dir}", p + dir.size())) {
     text.replace(p, 5, dir);
