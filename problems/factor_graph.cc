@@ -96,8 +96,30 @@ Eigen::MatrixXd MeasurementCovariance(const Setup& setup,
 ceres::CostFunction* MakeMeasurementCost(const Setup& setup,
                                          const Measurement& m, double dt) {
   const SensorSpec& s = setup.sensors[m.sensor];
-  Eigen::MatrixXd sqrt_info;
-  CHECK(SqrtInformation(MeasurementCovariance(setup, s, dt), &sqrt_info));
+  // The square-root information depends on the row only through its
+  // covariance (dt enters only for distance rows), so the last few are kept:
+  // a log's rows then cost no Cholesky factorisation each (half of building
+  // a graph). Equal covariances give the identical factor.
+  thread_local std::vector<std::pair<Eigen::MatrixXd, Eigen::MatrixXd>>
+      sqrt_info_cache;
+  const Eigen::MatrixXd cov = MeasurementCovariance(setup, s, dt);
+  const Eigen::MatrixXd* cached = nullptr;
+  for (const auto& [c, l] : sqrt_info_cache) {
+    if (c.rows() == cov.rows() && c.cols() == cov.cols() && c == cov) {
+      cached = &l;
+      break;
+    }
+  }
+  if (cached == nullptr) {
+    Eigen::MatrixXd l;
+    CHECK(SqrtInformation(cov, &l));
+    if (sqrt_info_cache.size() >= 16) {
+      sqrt_info_cache.erase(sqrt_info_cache.begin());
+    }
+    sqrt_info_cache.emplace_back(cov, std::move(l));
+    cached = &sqrt_info_cache.back().second;
+  }
+  const Eigen::MatrixXd& sqrt_info = *cached;
   SensorContext context;
   context.position[0] = s.position[0];
   context.position[1] = s.position[1];

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 #include <memory>
+#include <unordered_map>
+#include <utility>
 
 #include "ceres/iteration_callback.h"
 #include "glog/logging.h"
@@ -60,61 +62,70 @@ Status PolishAndComputeCovariances(
       o += b.size;
     }
   };
-  // True if |dx_i| <= 1e-8 sigma_i for every component.
+  // True if |dx_i| <= 1e-6 sigma_i for every component: the point then
+  // moved by a millionth of its uncertainty, which changes the Jacobians and
+  // the covariances by that fraction of their change over one standard
+  // deviation, and the error left is the next step's, smaller still by the
+  // Gauss-Newton contraction (about 200 times on the range-bearing bench).
   auto negligible = [&](const Eigen::VectorXd& dx,
                         const Eigen::VectorXd& std_dev) {
     for (Eigen::Index i = 0; i < dx.size(); ++i) {
-      if (!(std::abs(dx[i]) <= 1e-8 * std_dev[i])) return false;
+      if (!(std::abs(dx[i]) <= 1e-6 * std_dev[i])) return false;
     }
     return true;
   };
+  // A step is kept if the cost does not rise; ties within rounding count as
+  // no worse (near the optimum the exact step may evaluate a hair higher,
+  // seen: +3e-13 on a cost of 390).
+  auto no_worse = [](double cost, double before) {
+    return cost <= before + 1e-12 * std::max(1.0, before);
+  };
   auto qr = std::make_unique<BlockQr>(sizes);
   FGS_RETURN_IF_ERROR(linearize(qr.get(), final_cost));
-  // The covariances of the first factor: the scale of the negligible test
-  // in every pass (the later points lie within a small fraction of a
-  // standard deviation of it), and the answer unless the problem is
+  // The covariances of the first factor scale the negligible test in every
+  // pass (the later points lie within a small fraction of a standard
+  // deviation of it), and are the answer unless the problem is
   // re-linearised.
-  BlockSymmetricMatrix sigma{{}};
+  qr->MarginalCovariances(covs);
   Eigen::VectorXd std_dev(qr->dim());
-  bool sigma_is_current = false;
+  for (size_t j = 0; j < blocks.size(); ++j) {
+    std_dev.segment(qr->offset(static_cast<int>(j)), blocks[j].size) =
+        (*covs)[j].diagonal().cwiseMax(0.0).cwiseSqrt();
+  }
+  bool covs_are_current = true;
   for (int pass = 0;; ++pass) {
     const Eigen::VectorXd dx = qr->Step();
-    bool moved = false;
-    if (dx.allFinite() && dx.lpNorm<Eigen::Infinity>() >= 1e-14) {
-      add(dx);
+    if (!dx.allFinite()) break;
+    *settled = negligible(dx, std_dev);
+    if (dx.lpNorm<Eigen::Infinity>() < 1e-14) break;
+    add(dx);
+    if (*settled || pass + 1 == kMaxPasses) {
+      // The last step: its cost alone decides whether to keep it (the
+      // covariances stay those of the current factor).
       double cost = 0.0;
       FGS_RETURN_IF_ERROR(EvaluateCost(*graph->problem, &cost));
-      // Ties within rounding count as no worse: near the optimum the exact
-      // step may evaluate a hair higher (seen: +3e-13 on a cost of 390).
-      if (cost <= *final_cost + 1e-12 * std::max(1.0, *final_cost)) {
+      if (no_worse(cost, *final_cost)) {
         *final_cost = cost;
-        moved = true;
       } else {
-        add(-dx);  // no better: keep the previous point and its factor
+        add(-dx);
       }
+      break;
     }
-    if (pass == 0) {
-      sigma = qr->ToLdlt().SelectedInverse();
-      sigma_is_current = true;
-      for (size_t j = 0; j < blocks.size(); ++j) {
-        const Eigen::MatrixXd& s =
-            *sigma.Find(static_cast<int>(j), static_cast<int>(j));
-        std_dev.segment(qr->offset(static_cast<int>(j)), blocks[j].size) =
-            s.diagonal().cwiseMax(0.0).cwiseSqrt();
-      }
-    }
-    *settled = dx.allFinite() && negligible(dx, std_dev);
-    if (!moved || pass + 1 == kMaxPasses || *settled) break;
-    qr = std::make_unique<BlockQr>(sizes);
-    if (passes != nullptr) ++*passes;
-    sigma_is_current = false;
+    // Re-linearise at the new point; its cost decides whether to keep it.
+    auto next = std::make_unique<BlockQr>(sizes);
     double cost = 0.0;
-    FGS_RETURN_IF_ERROR(linearize(qr.get(), &cost));
+    FGS_RETURN_IF_ERROR(linearize(next.get(), &cost));
+    if (!no_worse(cost, *final_cost)) {
+      add(-dx);  // no better: keep the previous point and its factor
+      *settled = false;
+      break;
+    }
+    *final_cost = cost;
+    qr = std::move(next);
+    covs_are_current = false;
+    if (passes != nullptr) ++*passes;
   }
-  if (!sigma_is_current) sigma = qr->ToLdlt().SelectedInverse();
-  for (size_t i = 0; i < blocks.size(); ++i) {
-    (*covs)[i] = *sigma.Find(static_cast<int>(i), static_cast<int>(i));
-  }
+  if (!covs_are_current) qr->MarginalCovariances(covs);
   return Status::Ok();
 }
 
@@ -303,12 +314,13 @@ Status SmoothLog(const Setup& setup, const std::vector<Measurement>& rows,
   std::unordered_map<const double*, int> block_index;
   for (size_t i = 0; i < blocks.size(); ++i)
     block_index[blocks[i].data] = static_cast<int>(i);
+  // Each block's covariance is taken once, so it is moved out.
   auto cov_of = [&](const double* data, int size) -> Eigen::MatrixXd {
     auto it = block_index.find(data);
     if (it == block_index.end() || !options.compute_covariances) {
       return Eigen::MatrixXd::Zero(size, size);
     }
-    return covs[it->second];
+    return std::move(covs[it->second]);
   };
   for (int k = 0; k < graph.num_states(); ++k) {
     Eigen::VectorXd x = Eigen::Map<const Eigen::VectorXd>(graph.state(k), n);

@@ -14,7 +14,6 @@ namespace {
 using ConstRowMajorMap =
     Eigen::Map<const Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic,
                                    Eigen::RowMajor>>;
-using StrideMap = Eigen::Map<Eigen::MatrixXd, 0, Eigen::OuterStride<>>;
 
 // Householder QR, in place, of the first `size` columns of a column-major
 // rows x cols matrix (leading dimension rows), the reflections applied to
@@ -115,7 +114,7 @@ void BlockQr::AddRows(const std::vector<int>& blocks,
   int width = 0;
   for (int k = 0; k < num_distinct; ++k) width += sizes_[distinct[k]];
   const int g = NewGroup(distinct, num_distinct, m, width);
-  Eigen::Map<Eigen::MatrixXd> a(&data_[groups_[g].data_at], m, width + 1);
+  double* a = &data_[groups_[g].data_at];  // column-major, zeroed
   auto column_of = [&](int block) {
     int col = 0;
     for (int k = 0; distinct[k] != block; ++k) col += sizes_[distinct[k]];
@@ -123,15 +122,23 @@ void BlockQr::AddRows(const std::vector<int>& blocks,
   };
   for (size_t k = 0; k < blocks.size(); ++k) {
     const int s = sizes_[blocks[k]];
-    a.middleCols(column_of(blocks[k]), s) +=
-        ConstRowMajorMap(jacobians[k], m, s);
+    const int col = column_of(blocks[k]);
+    const double* jac = jacobians[k];  // row-major m x s
+    for (int i = 0; i < m; ++i) {
+      for (int c = 0; c < s; ++c) {
+        a[static_cast<size_t>(col + c) * m + i] += jac[i * s + c];
+      }
+    }
   }
-  a.col(width) = Eigen::Map<const Eigen::VectorXd>(r, m);
-  for (int k = 0, col = 0; k < num_distinct; ++k) {
-    const int s = sizes_[distinct[k]];
-    column_norm2_.segment(offsets_[distinct[k]], s) +=
-        a.middleCols(col, s).colwise().squaredNorm().transpose();
-    col += s;
+  std::copy(r, r + m, a + static_cast<size_t>(width) * m);
+  for (int c = 0, k = 0; k < num_distinct; ++k) {
+    for (int e = 0; e < sizes_[distinct[k]]; ++e, ++c) {
+      double sum = 0.0;
+      for (int i = 0; i < m; ++i)
+        sum += a[static_cast<size_t>(c) * m + i] *
+               a[static_cast<size_t>(c) * m + i];
+      column_norm2_[offsets_[distinct[k]] + e] += sum;
+    }
   }
   Push(g);
 }
@@ -172,8 +179,12 @@ Status BlockQr::Factorize(const std::vector<std::string>& labels) {
       col_offset[c + 1] = col_offset[c] + sizes_[cols[c]];
     }
     const int width = col_offset.back();
+    // The stack [J r], column-major (leading dimension rows).
     work.assign(static_cast<size_t>(rows) * (width + 1), 0.0);
-    StrideMap a(work.data(), rows, width + 1, Eigen::OuterStride<>(rows));
+    double* const a = work.data();
+    auto at = [&](int i, int c) -> double& {
+      return a[static_cast<size_t>(c) * rows + i];
+    };
     int row = 0;
     for (int g = head_[j]; g >= 0; g = groups_[g].next) {
       const Group& group = groups_[g];
@@ -183,57 +194,68 @@ Status BlockQr::Factorize(const std::vector<std::string>& labels) {
       int c = 0;
       for (int k = 0, gc = 0; k < group.num_blocks; ++k) {
         while (cols[c] != b[k]) ++c;  // both ascending
-        const int s = sizes_[b[k]];
-        a.block(row, col_offset[c], m, s) = Eigen::Map<const Eigen::MatrixXd>(
-            d + static_cast<size_t>(gc) * m, m, s);
-        gc += s;
+        for (int e = 0; e < sizes_[b[k]]; ++e, ++gc) {
+          std::copy_n(d + static_cast<size_t>(gc) * m, m,
+                      &at(row, col_offset[c] + e));
+        }
       }
-      a.block(row, width, m, 1) = Eigen::Map<const Eigen::VectorXd>(
-          d + static_cast<size_t>(group.width) * m, m);
+      std::copy_n(d + static_cast<size_t>(group.width) * m, m, &at(row, width));
       row += m;
     }
     head_[j] = tail_[j] = -1;
-    norms = a.leftCols(sj).colwise().norm().transpose();
-    if (rows < sj) return undetermined(rows);
-    HouseholderInPlace(rows, std::min(rows, width), width + 1, work.data());
+    norms.resize(sj);
     for (int c = 0; c < sj; ++c) {
-      if (!(std::abs(a(c, c)) > 1e-9 * norms[c]) || norms[c] == 0.0) {
+      double sum = 0.0;
+      for (int i = 0; i < rows; ++i) sum += at(i, c) * at(i, c);
+      norms[c] = std::sqrt(sum);
+    }
+    if (rows < sj) return undetermined(rows);
+    HouseholderInPlace(rows, std::min(rows, width), width + 1, a);
+    for (int c = 0; c < sj; ++c) {
+      if (!(std::abs(at(c, c)) > 1e-9 * norms[c]) || norms[c] == 0.0) {
         return undetermined(c);
       }
       // The stack may hold only what earlier eliminations left of this
       // column: rounding noise, if the rows saw it only in a fixed
       // combination with an earlier block. Judge against the whole column.
-      if (!(std::abs(a(c, c)) >
+      if (!(std::abs(at(c, c)) >
             1e-12 * std::sqrt(column_norm2_[offsets_[j] + c]))) {
         return undetermined(c);
       }
     }
-    // Block row j of R, and z_j.
+    // Block row j of R (R_jj upper triangular), and z_j.
     for (size_t c = 0; c < cols.size(); ++c) {
       const int s = sizes_[cols[c]];
       Entry e;
       e.block = cols[c];
       e.data_at = r_data_.size();
       r_data_.resize(r_data_.size() + static_cast<size_t>(sj) * s);
-      Eigen::Map<Eigen::MatrixXd> out(&r_data_[e.data_at], sj, s);
-      if (c == 0) {
-        out = a.block(0, 0, sj, sj).triangularView<Eigen::Upper>();
-      } else {
-        out = a.block(0, col_offset[c], sj, s);
+      double* out = &r_data_[e.data_at];
+      for (int k = 0; k < s; ++k) {
+        for (int i = 0; i < sj; ++i) {
+          out[static_cast<size_t>(k) * sj + i] =
+              c == 0 && i > k ? 0.0 : at(i, col_offset[c] + k);
+        }
       }
       entries_.push_back(e);
     }
-    z_.segment(offsets_[j], sj) = a.block(0, width, sj, 1);
-    // What remains touches only the later blocks.
+    for (int i = 0; i < sj; ++i) z_[offsets_[j] + i] = at(i, width);
+    // What remains touches only the later blocks: rows sj .. sj + keep - 1
+    // of the columns after block j, upper triangular.
     const int keep = std::min(rows, width) - sj;
     if (cols.size() > 1 && keep > 0) {
+      const int rest = width - sj;
       const int g = NewGroup(cols.data() + 1, static_cast<int>(cols.size()) - 1,
-                             keep, width - sj);
-      Eigen::Map<Eigen::MatrixXd> out(&data_[groups_[g].data_at], keep,
-                                      width - sj + 1);
-      out.leftCols(width - sj) =
-          a.block(sj, sj, keep, width - sj).triangularView<Eigen::Upper>();
-      out.col(width - sj) = a.block(sj, width, keep, 1);
+                             keep, rest);
+      double* out = &data_[groups_[g].data_at];  // zeroed
+      for (int k = 0; k < rest; ++k) {
+        for (int i = 0; i <= std::min(k, keep - 1); ++i) {
+          out[static_cast<size_t>(k) * keep + i] = at(sj + i, sj + k);
+        }
+      }
+      for (int i = 0; i < keep; ++i) {
+        out[static_cast<size_t>(rest) * keep + i] = at(sj + i, width);
+      }
       Push(g);
     }
   }
@@ -261,6 +283,118 @@ Eigen::VectorXd BlockQr::Step() const {
     dx.segment(offsets_[j], sj) = h;
   }
   return dx;
+}
+
+namespace {
+
+// C (rows x cols) += sign * A (rows x inner) * op(B), column-major, op(B) = B
+// (inner x cols) or B^T (B cols x inner); plain loops, for the small blocks
+// of the selected inverse.
+void MultiplyAdd(int rows, int cols, int inner, double sign, const double* a,
+                 const double* b, bool transpose_b, double* c) {
+  for (int j = 0; j < cols; ++j) {
+    for (int k = 0; k < inner; ++k) {
+      const double bkj =
+          sign * (transpose_b ? b[static_cast<size_t>(k) * cols + j]
+                              : b[static_cast<size_t>(j) * inner + k]);
+      const double* ak = a + static_cast<size_t>(k) * rows;
+      double* cj = c + static_cast<size_t>(j) * rows;
+      for (int i = 0; i < rows; ++i) cj[i] += ak[i] * bkj;
+    }
+  }
+}
+
+}  // namespace
+
+void BlockQr::MarginalCovariances(std::vector<Eigen::MatrixXd>* covs) const {
+  CHECK(factorized_);
+  const int n = num_blocks();
+  // Sigma on R's pattern: the entry of block row j for block i holds
+  // Sigma_ji (size_j x size_i, column-major), where R's entry holds R_ji.
+  std::vector<double> sigma(r_data_.size());
+  auto sigma_at = [&](int j, int e) {
+    return &sigma[entries_[entry_begin_[j] + e].data_at];
+  };
+  auto r_at = [&](int j, int e) {
+    return &r_data_[entries_[entry_begin_[j] + e].data_at];
+  };
+  // The entry of block row k for block i (i >= k).
+  auto find = [&](int k, int i) {
+    for (int e = 0; e < entry_begin_[k + 1] - entry_begin_[k]; ++e) {
+      if (entries_[entry_begin_[k] + e].block == i) return e;
+    }
+    LOG(FATAL) << "selected inverse: block (" << k << ", " << i
+               << ") is outside the pattern";
+    return -1;
+  };
+  const int max_size =
+      sizes_.empty() ? 0 : *std::max_element(sizes_.begin(), sizes_.end());
+  std::vector<double> w(static_cast<size_t>(max_size) * max_size),
+      acc(static_cast<size_t>(max_size) * max_size),
+      wt(static_cast<size_t>(max_size) * max_size);
+  for (int j = n - 1; j >= 0; --j) {
+    const int sj = sizes_[j];
+    const int num_entries = entry_begin_[j + 1] - entry_begin_[j];
+    // W = R_jj^-1, upper triangular, by back substitution column by column.
+    const double* rjj = r_at(j, 0);
+    std::fill(w.begin(), w.begin() + static_cast<size_t>(sj) * sj, 0.0);
+    for (int c = 0; c < sj; ++c) {
+      double* wc = &w[static_cast<size_t>(c) * sj];
+      for (int i = c; i >= 0; --i) {
+        double v = i == c ? 1.0 : 0.0;
+        for (int k = i + 1; k <= c; ++k)
+          v -= rjj[static_cast<size_t>(k) * sj + i] * wc[k];
+        wc[i] = v / rjj[static_cast<size_t>(i) * sj + i];
+      }
+    }
+    // Sigma_ji = -W sum_k R_jk Sigma_ki, i in N(j).
+    for (int a = 1; a < num_entries; ++a) {
+      const int i = entries_[entry_begin_[j] + a].block;
+      const int si = sizes_[i];
+      std::fill(acc.begin(), acc.begin() + static_cast<size_t>(sj) * si, 0.0);
+      for (int b = 1; b < num_entries; ++b) {
+        const int k = entries_[entry_begin_[j] + b].block;
+        const int sk = sizes_[k];
+        if (k <= i) {
+          MultiplyAdd(sj, si, sk, 1.0, r_at(j, b), sigma_at(k, find(k, i)),
+                      false, acc.data());
+        } else {
+          MultiplyAdd(sj, si, sk, 1.0, r_at(j, b), sigma_at(i, find(i, k)),
+                      true, acc.data());
+        }
+      }
+      double* sji = sigma_at(j, a);
+      std::fill(sji, sji + static_cast<size_t>(sj) * si, 0.0);
+      MultiplyAdd(sj, si, sj, -1.0, w.data(), acc.data(), false, sji);
+    }
+    // Sigma_jj = W (W^T - sum_k R_jk Sigma_jk^T), symmetrised.
+    for (int c = 0; c < sj; ++c) {
+      for (int i = 0; i < sj; ++i) {
+        acc[static_cast<size_t>(c) * sj + i] =
+            w[static_cast<size_t>(i) * sj + c];
+      }
+    }
+    for (int b = 1; b < num_entries; ++b) {
+      const int k = entries_[entry_begin_[j] + b].block;
+      MultiplyAdd(sj, sj, sizes_[k], -1.0, r_at(j, b), sigma_at(j, b), true,
+                  acc.data());
+    }
+    std::fill(wt.begin(), wt.begin() + static_cast<size_t>(sj) * sj, 0.0);
+    MultiplyAdd(sj, sj, sj, 1.0, w.data(), acc.data(), false, wt.data());
+    double* sjj = sigma_at(j, 0);
+    for (int c = 0; c < sj; ++c) {
+      for (int i = 0; i < sj; ++i) {
+        sjj[static_cast<size_t>(c) * sj + i] =
+            0.5 * (wt[static_cast<size_t>(c) * sj + i] +
+                   wt[static_cast<size_t>(i) * sj + c]);
+      }
+    }
+  }
+  covs->resize(n);
+  for (int j = 0; j < n; ++j) {
+    (*covs)[j] =
+        Eigen::Map<const Eigen::MatrixXd>(sigma_at(j, 0), sizes_[j], sizes_[j]);
+  }
 }
 
 BlockLdlt BlockQr::ToLdlt() const {

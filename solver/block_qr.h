@@ -55,6 +55,17 @@ class BlockQr {
   // H = R^T R as the block LDL^T that gives the selected inverse.
   BlockLdlt ToLdlt() const;
 
+  // The marginal covariance of every block: the diagonal blocks of
+  // (R^T R)^-1, by the selected inverse on R's pattern, j descending, with
+  // N(j) the blocks i > j of R's block row j:
+  //   Sigma_ji = -R_jj^-1 sum_{k in N(j)} R_jk Sigma_ki          (i in N(j))
+  //   Sigma_jj =  R_jj^-1 (R_jj^-T - sum_{k in N(j)} R_jk Sigma_jk^T)
+  // (R Sigma = R^-T, block row j, read in columns i > j and j). Sigma_ki for
+  // k, i in N(j) lies in the pattern (N(j) is a clique of the filled graph),
+  // so this is linear in the number of states in time order. The same
+  // blocks as ToLdlt().SelectedInverse(), without building either matrix.
+  void MarginalCovariances(std::vector<Eigen::MatrixXd>* covs) const;
+
  private:
   // A group of rows over a few blocks: [J r] column-major, rows x (width + 1),
   // the columns of its blocks in ascending block order, in data_.

@@ -45,48 +45,62 @@ Status Linearize(ceres::Problem& problem,
                  double* cost) {
   std::unordered_map<const double*, int> index;
   index.reserve(blocks.size() * 2);
-  for (size_t i = 0; i < blocks.size(); ++i)
+  for (size_t i = 0; i < blocks.size(); ++i) {
     index[blocks[i].data] = static_cast<int>(i);
+  }
   *cost = 0.0;
   std::vector<ceres::ResidualBlockId> ids;
   problem.GetResidualBlocks(&ids);
+  // Buffers reused across residual blocks: one for all of a block's
+  // Jacobians (row-major, as Ceres writes them).
   std::vector<double*> params;
-  std::vector<Eigen::VectorXd> jac;
+  std::vector<double> jac;
   std::vector<double*> jac_ptr;
   std::vector<int> which;
   std::vector<const double*> used_jac;
-  Eigen::VectorXd r;
+  std::vector<double> r;
   for (ceres::ResidualBlockId id : ids) {
     problem.GetParameterBlocksForResidualBlock(id, &params);
     const ceres::CostFunction* f = problem.GetCostFunctionForResidualBlock(id);
     const int m = f->num_residuals();
     r.resize(m);
-    jac.resize(params.size());
-    jac_ptr.assign(params.size(), nullptr);
     which.clear();
-    used_jac.clear();
+    size_t size = 0;
+    for (double* p : params) {
+      auto it = index.find(p);
+      which.push_back(it == index.end() ? -1 : it->second);
+      if (it != index.end())
+        size += static_cast<size_t>(m) * blocks[it->second].size;
+    }
+    jac.resize(size);
+    jac_ptr.assign(params.size(), nullptr);
+    size = 0;
     for (size_t p = 0; p < params.size(); ++p) {
-      auto it = index.find(params[p]);
-      if (it == index.end()) continue;
-      jac[p].resize(m * blocks[it->second].size);
-      jac_ptr[p] = jac[p].data();
+      if (which[p] < 0) continue;
+      jac_ptr[p] = jac.data() + size;
+      size += static_cast<size_t>(m) * blocks[which[p]].size;
     }
     double c = 0.0;
     if (!problem.EvaluateResidualBlock(id, /*apply_loss_function=*/true, &c,
                                        r.data(), jac_ptr.data()) ||
-        !std::isfinite(c) || !r.allFinite()) {
+        !std::isfinite(c) ||
+        !Eigen::Map<const Eigen::VectorXd>(r.data(), m).allFinite()) {
       return Status::Error("a residual is not finite");
     }
     *cost += c;
+    used_jac.clear();
+    size_t used = 0;
     for (size_t p = 0; p < params.size(); ++p) {
-      if (jac_ptr[p] == nullptr) continue;
-      if (!jac[p].allFinite()) {
+      if (which[p] < 0) continue;
+      const size_t n = static_cast<size_t>(m) * blocks[which[p]].size;
+      if (!Eigen::Map<const Eigen::VectorXd>(jac_ptr[p], n).allFinite()) {
         return Status::Error("a Jacobian is not finite at " +
-                             blocks[index[params[p]]].label);
+                             blocks[which[p]].label);
       }
-      which.push_back(index[params[p]]);
+      which[used++] = which[p];
       used_jac.push_back(jac_ptr[p]);
     }
+    which.resize(used);
     qr->AddRows(which, used_jac, r.data(), m);
   }
   return Status::Ok();
