@@ -1,5 +1,7 @@
 #include "apps/app_util.h"
 
+#include <unistd.h>
+
 #include <cstdlib>
 #include <filesystem>
 #include <iostream>
@@ -142,9 +144,26 @@ Status RequireFlags(
   return Status::Ok();
 }
 
-Status DistinctFiles(
+Status CheckOutputs(
     const std::vector<std::pair<std::string, std::string>>& inputs,
     const std::vector<std::pair<std::string, std::string>>& outputs) {
+  for (const auto& [name, path] : outputs) {
+    if (path.empty()) continue;
+    std::error_code error;
+    if (std::filesystem::is_directory(path, error)) {
+      return Status::AtLine(path, 0, "--" + name + " is a directory");
+    }
+    std::string folder = std::filesystem::path(path).parent_path().string();
+    if (folder.empty()) folder = ".";
+    if (!std::filesystem::is_directory(folder, error)) {
+      return Status::AtLine(path, 0, "--" + name + ": the folder " + folder +
+                                         " does not exist");
+    }
+    if (access(folder.c_str(), W_OK) != 0) {
+      return Status::AtLine(path, 0, "--" + name + ": the folder " + folder +
+                                         " is not writable");
+    }
+  }
   // The same file: the same path once resolved, or (hard links) the same
   // inode of an existing file.
   auto same = [](const std::string& a, const std::string& b) {

@@ -23,10 +23,12 @@ Status RequireFlags(const std::vector<std::pair<std::string, std::string>>& flag
 // An error if any positional arguments remain.
 Status NoPositionalArguments(int argc, char** argv);
 
-// An error if an output (flag name, path; empty paths are skipped) is the
-// same file as an input or another output: --out=log.csv would replace the
-// log with the estimates.
-Status DistinctFiles(
+// Checked before any work, so that a run does not fail at its end, or
+// after writing its first output: an error if an output (flag name, path;
+// empty paths are skipped) is a directory, lies in a folder that does not
+// exist or cannot be written, or is the same file as an input or another
+// output (--out=log.csv would replace the log with the estimates).
+Status CheckOutputs(
     const std::vector<std::pair<std::string, std::string>>& inputs,
     const std::vector<std::pair<std::string, std::string>>& outputs);
 

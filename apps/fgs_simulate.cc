@@ -29,7 +29,7 @@ int main(int argc, char** argv) {
   using fgs::Fail;
   fgs::Status s = fgs::NoPositionalArguments(argc, argv);
   if (s.ok()) s = fgs::RequireFlags({{"setup", FLAGS_setup}, {"log", FLAGS_log}, {"truth", FLAGS_truth}});
-  if (s.ok()) s = fgs::DistinctFiles({{"setup", FLAGS_setup}}, {{"log", FLAGS_log}, {"truth", FLAGS_truth}});
+  if (s.ok()) s = fgs::CheckOutputs({{"setup", FLAGS_setup}}, {{"log", FLAGS_log}, {"truth", FLAGS_truth}});
   if (!s.ok()) return Fail(s);
   // The truth is integrated in steps of 5 ms: 1e6 s is 2e8 steps, about a
   // minute; 1e7 s would take ten.

@@ -31,7 +31,7 @@ int main(int argc, char** argv) {
   fgs::Status s = fgs::NoPositionalArguments(argc, argv);
   if (s.ok()) s = fgs::RequireFlags({{"setup", FLAGS_setup}, {"log", FLAGS_log}, {"out", FLAGS_out}});
   if (s.ok()) {
-    s = fgs::DistinctFiles({{"setup", FLAGS_setup}, {"log", FLAGS_log}},
+    s = fgs::CheckOutputs({{"setup", FLAGS_setup}, {"log", FLAGS_log}},
                            {{"out", FLAGS_out}, {"biases_out", FLAGS_biases_out}});
   }
   if (!s.ok()) return Fail(s);

@@ -45,7 +45,7 @@ Status Run() {
   FGS_RETURN_IF_ERROR(RequireFlags(
       {{"setup", FLAGS_setup}, {"log", FLAGS_log}, {"out", FLAGS_out}}));
   FGS_RETURN_IF_ERROR(
-      DistinctFiles({{"setup", FLAGS_setup}, {"log", FLAGS_log}},
+      CheckOutputs({{"setup", FLAGS_setup}, {"log", FLAGS_log}},
                     {{"out", FLAGS_out}, {"lagged_out", FLAGS_lagged_out}}));
   WindowOptions options;
   const bool by_count =

@@ -19,6 +19,7 @@
 #include <vector>
 
 #include "gtest/gtest.h"
+#include "problems/output_file.h"
 #include "tests/test_util.h"
 
 namespace fgs {
@@ -213,7 +214,20 @@ TEST(AtomicOutput, SigkillWhileWritingLeavesTheEarlierFileOrTheCompleteNewOne) {
   std::filesystem::remove_all(dir);
 }
 
-TEST(AtomicOutput, FailedWriteLeavesNoTemporaryFile) {
+TEST(AtomicOutput, FailedRenameRemovesTheTemporary) {
+  // The target is a directory: the temporary is written, the rename fails.
+  const std::string dir = testing::MakeTempDir();
+  std::filesystem::create_directory(dir + "/target");
+  const Status s = WriteFileAtomically(dir + "/target", "t,x1\n0,1\n");
+  EXPECT_FALSE(s.ok());
+  EXPECT_NE(s.message().find(dir + "/target: cannot write"), std::string::npos)
+      << s.message();
+  EXPECT_EQ(ListDir(dir), std::set<std::string>{"target"});
+  EXPECT_TRUE(std::filesystem::is_empty(dir + "/target"));
+  std::filesystem::remove_all(dir);
+}
+
+TEST(AtomicOutput, AnUnwritableSecondOutputFailsBeforeTheFirstIsWritten) {
   const std::string dir = testing::MakeTempDir();
   const std::string setup = dir + "/setup.yaml";
   WriteText(setup, kSetup);
@@ -222,29 +236,16 @@ TEST(AtomicOutput, FailedWriteLeavesNoTemporaryFile) {
                                      " --duration=1 --seed=1 --log=" + dir +
                                      "/log.csv --truth=" + dir + "/truth.csv");
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  // The target is a directory: the temporary is written, the rename fails.
-  std::filesystem::create_directory(dir + "/target");
   const std::set<std::string> before = ListDir(dir);
-  r = RunProgram("fgs_smooth", "--setup=" + setup + " --log=" + dir +
-                                   "/log.csv --out=" + dir + "/target");
-  EXPECT_NE(r.exit_code, 0);
-  EXPECT_NE(r.err.find(dir + "/target: cannot write"), std::string::npos)
-      << r.err;
-  EXPECT_EQ(ListDir(dir), before);
-  EXPECT_TRUE(std::filesystem::is_empty(dir + "/target"));
-
-  // The second output cannot be written (its folder is missing): no
-  // temporary is left for either.
   r = RunProgram("fgs_smooth", "--setup=" + setup + " --log=" + dir +
                                    "/log.csv --out=" + dir +
                                    "/out.csv --biases_out=" + dir +
                                    "/missing/biases.csv");
   EXPECT_NE(r.exit_code, 0);
-  EXPECT_NE(r.err.find("missing/biases.csv: cannot write"), std::string::npos)
+  EXPECT_NE(r.err.find("missing/biases.csv: --biases_out: the folder"),
+            std::string::npos)
       << r.err;
-  for (const std::string& name : ListDir(dir)) {
-    EXPECT_EQ(name.find(".tmp"), std::string::npos) << name;
-  }
+  EXPECT_EQ(ListDir(dir), before) << "no out.csv, no temporary";
   std::filesystem::remove_all(dir);
 }
 

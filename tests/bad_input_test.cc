@@ -416,6 +416,17 @@ std::vector<BadInput> Cases() {
   c.push_back(FlagCase("SmoothOutIsTheLogByAnotherPath", "fgs_smooth",
                        sm + " --out={dir}/../" + "{base}/log.csv",
                        "--out is the same file as --log", {"biases.csv"}));
+  c.push_back({"SmoothOutIsADirectory",
+               "fgs_smooth",
+               {{"out.csv", kDirectory}},
+               sm,
+               "out.csv",
+               0,
+               "--out is a directory",
+               {"biases.csv"}});
+  c.push_back(FlagCase("SmoothOutFolderMissing", "fgs_smooth",
+                       sm + " --out={dir}/missing/out.csv", "--out: the folder",
+                       {"biases.csv"}));
   c.push_back(FlagCase("SmoothTwoOutputsOneFile", "fgs_smooth",
                        sm + " --biases_out={dir}/out.csv",
                        "--biases_out and --out are the same file",
