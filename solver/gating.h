@@ -29,6 +29,7 @@
 #include <vector>
 
 #include "Eigen/Core"
+#include "ceres/cost_function.h"
 #include "problems/factor_graph.h"
 
 namespace fgs {
@@ -59,6 +60,30 @@ GateTest TestGateSqrtInformation(const Eigen::Ref<const Eigen::VectorXd>& r,
                                  const Eigen::Ref<const Eigen::MatrixXd>& J,
                                  const Eigen::Ref<const Eigen::MatrixXd>& U,
                                  double threshold);
+
+// The test of a row against a motion prediction, for a filter or window
+// that holds an estimate x_a at an earlier time (the sliding window's newest
+// state) and the row arrives at a later time t:
+//   x_t = the motion model's mean from x_a (motion residual r(x_a, x_t) = 0,
+//         by Newton's method), F = dx_t/dx_a = -B^-1 A, Q = B^-1 B^-T
+//         (A, B: the whitened motion residual's Jacobians);
+//   the row's cost over `blocks` (as passed to it: [state] or, integrated,
+//   [interval start, state], then bias, scale); blocks[predicted] is x_t
+//   (its pointer is ignored), the others are given at their values;
+//   z = [x_a, the blocks with is_free[i] (not the predicted one), in order],
+//   P its joint covariance (n + their sizes, square);
+//   J_z = [J_t F, J_free...],  S = J_z P J_z^T + J_t Q J_t^T + I.
+// motion == nullptr: t is x_a's own time (x_t = x_a, F = I, Q = 0).
+// *x_predicted (if given) receives x_t. A row or motion that cannot be
+// evaluated fails the gate (nis = +infinity).
+GateTest TestGateAfterMotion(const ceres::CostFunction* motion,
+                             const double* x_a, int n,
+                             const ceres::CostFunction& row,
+                             const std::vector<const double*>& blocks,
+                             int predicted, const std::vector<bool>& is_free,
+                             const Eigen::Ref<const Eigen::MatrixXd>& P,
+                             double threshold,
+                             std::vector<double>* x_predicted = nullptr);
 
 // A row the batch smoother's filter gated.
 struct GatedMeasurement {

@@ -6,6 +6,7 @@
 
 #include <cmath>
 #include <limits>
+#include <memory>
 #include <random>
 #include <string>
 #include <vector>
@@ -70,6 +71,84 @@ TEST(GateTest, NonFiniteResidualFails) {
       TestGate(Eigen::VectorXd::Constant(1, nan), Eigen::MatrixXd::Zero(1, 2),
                Eigen::MatrixXd::Identity(2, 2), 10.0);
   EXPECT_FALSE(test.passed);
+}
+
+// TestGateAfterMotion on cv + a biased gnss (linear): the Kalman filter's
+// innovation test in closed form, with the state-bias correlation.
+TEST(GateTest, AfterMotionMatchesTheKalmanInnovation) {
+  fgs::Setup setup;
+  ASSERT_TRUE(ParseSetup(R"(state: cv
+motion: {q: 0.3}
+prior: {t: 0, mean: [0, 0, 1, 1], std: [1, 1, 1, 1]}
+sensors:
+  gnss: {type: gnss_position, R: [[0.5, 0.1], [0.1, 0.8]],
+         bias: {model: constant, prior_std: [1, 1]}}
+)",
+                         "setup.yaml", &setup)
+                  .ok());
+  std::mt19937_64 rng(3);
+  const double dt = 1.7;
+  std::unique_ptr<ceres::CostFunction> motion(MakeMotionCost(setup, dt));
+  Measurement m;
+  m.t = dt;
+  m.sensor = 0;
+  m.dim = 2;
+  m.y[0] = 3.1;
+  m.y[1] = -0.4;
+  std::unique_ptr<ceres::CostFunction> row(MakeMeasurementCost(setup, m, 0.0));
+  const Eigen::Vector4d xa(0.5, -0.2, 1.2, 0.3);
+  const Eigen::Vector2d bias(0.4, -0.6);
+  const Eigen::MatrixXd P = RandomSpd(6, &rng);  // [x_a, bias], correlated
+  // Closed form: x_t = F x_a, [x_t; s] has covariance
+  // [[F Pxx F' + Q, F Pxs], [Psx F', Pss]]; y = H x_t + s + noise.
+  Eigen::Matrix4d F = Eigen::Matrix4d::Identity();
+  F(0, 2) = F(1, 3) = dt;
+  Eigen::Matrix4d Q;
+  const Eigen::Matrix2d I2 = Eigen::Matrix2d::Identity();
+  Q << dt * dt * dt / 3 * I2, dt * dt / 2 * I2, dt * dt / 2 * I2, dt * I2;
+  Q *= 0.3;
+  Eigen::MatrixXd T = Eigen::MatrixXd::Zero(6, 6);
+  T.topLeftCorner(4, 4) = F;
+  T.bottomRightCorner(2, 2) = I2;
+  Eigen::MatrixXd Pt = T * P * T.transpose();
+  Pt.topLeftCorner(4, 4) += Q;
+  Eigen::MatrixXd HI = Eigen::MatrixXd::Zero(2, 6);
+  HI.block(0, 0, 2, 2) = I2;
+  HI.block(0, 4, 2, 2) = I2;
+  const Eigen::Vector4d xt = F * xa;
+  const Eigen::Vector2d v =
+      Eigen::Vector2d(m.y[0], m.y[1]) - xt.head<2>() - bias;
+  const Eigen::Matrix2d S = HI * Pt * HI.transpose() + setup.sensors[0].R;
+  const double expected = v.dot(S.inverse() * v);
+
+  std::vector<double> predicted;
+  const GateTest test = TestGateAfterMotion(
+      motion.get(), xa.data(), 4, *row, {nullptr, bias.data()}, 0,
+      {false, true}, P, GateThreshold(0.99, 2), &predicted);
+  EXPECT_NEAR(test.nis, expected, 1e-9 * expected);
+  EXPECT_EQ(test.passed, expected <= GateThreshold(0.99, 2));
+  for (int i = 0; i < 4; ++i) EXPECT_NEAR(predicted[i], xt[i], 1e-12);
+  // The bias held fixed: P is the state's alone.
+  const GateTest fixed = TestGateAfterMotion(
+      motion.get(), xa.data(), 4, *row, {nullptr, bias.data()}, 0,
+      {false, false}, P.topLeftCorner(4, 4), 1e9);
+  const Eigen::Matrix2d S_fixed =
+      (F * P.topLeftCorner(4, 4) * F.transpose() + Q).topLeftCorner(2, 2) +
+      setup.sensors[0].R;
+  EXPECT_NEAR(fixed.nis, v.dot(S_fixed.inverse() * v), 1e-9 * fixed.nis);
+  // The same time: no motion.
+  const GateTest same =
+      TestGateAfterMotion(nullptr, xt.data(), 4, *row, {nullptr, bias.data()},
+                          0, {false, true}, Pt, 1e9);
+  EXPECT_NEAR(
+      same.nis,
+      v.dot((HI * Pt * HI.transpose() + setup.sensors[0].R).inverse() * v),
+      1e-9 * same.nis);
+  // A covariance of the wrong size fails the gate rather than guessing.
+  EXPECT_FALSE(TestGateAfterMotion(motion.get(), xa.data(), 4, *row,
+                                   {nullptr, bias.data()}, 0, {false, true},
+                                   P.topLeftCorner(4, 4), 1e9)
+                   .passed);
 }
 
 constexpr char kGnssSetup[] = R"(
