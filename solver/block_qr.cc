@@ -64,6 +64,14 @@ BlockQr::BlockQr(std::vector<int> block_sizes)
   z_ = Eigen::VectorXd::Zero(offsets_.back());
 }
 
+void BlockQr::Reserve(size_t num_groups, size_t num_doubles) {
+  // Factorising adds about one group per block, of about half the input's
+  // size in all (the rows carried on are at most the block's width).
+  groups_.reserve(num_groups + sizes_.size());
+  group_blocks_.reserve(3 * (num_groups + sizes_.size()));
+  data_.reserve(num_doubles + num_doubles / 2);
+}
+
 int BlockQr::NewGroup(const int* blocks, int num_blocks, int rows, int width) {
   Group g;
   g.rows = rows;

@@ -38,6 +38,11 @@ class BlockQr {
   int offset(int i) const { return offsets_[i]; }
   int block_size(int i) const { return sizes_[i]; }
 
+  // Makes room for num_groups AddRows calls totalling about num_doubles
+  // values (m x (width + 1) each), and for what factorising carries on, so
+  // that the buffers are not regrown and copied (an optional hint).
+  void Reserve(size_t num_groups, size_t num_doubles);
+
   // Adds m rows r + sum_k J_k dx_{blocks[k]}; jacobians[k] is m x
   // size(blocks[k]), row-major. Blocks may come in any order.
   void AddRows(const std::vector<int>& blocks,

@@ -51,6 +51,14 @@ Status Linearize(ceres::Problem& problem,
   *cost = 0.0;
   std::vector<ceres::ResidualBlockId> ids;
   problem.GetResidualBlocks(&ids);
+  size_t values = 0;  // an upper bound: held blocks count too
+  for (ceres::ResidualBlockId id : ids) {
+    const ceres::CostFunction* f = problem.GetCostFunctionForResidualBlock(id);
+    int width = 1;
+    for (int32_t size : f->parameter_block_sizes()) width += size;
+    values += static_cast<size_t>(f->num_residuals()) * width;
+  }
+  qr->Reserve(ids.size(), values);
   // Buffers reused across residual blocks: one for all of a block's
   // Jacobians (row-major, as Ceres writes them).
   std::vector<double*> params;
