@@ -24,6 +24,8 @@ DEFINE_bool(estimate_noise, false,
 DEFINE_bool(allow_unobservable, false,
             "write the rest when some parameters are not observable (they are "
             "named on stderr)");
+DEFINE_bool(allow_unconverged, false,
+            "write the result, with a warning, if the solver did not converge");
 DEFINE_int32(max_iterations, 100,
              "solver iterations at most per solve (1 to 10000)");
 DEFINE_int32(threads, 1, "threads for the solver (1 to 64)");
@@ -100,6 +102,7 @@ int main(int argc, char** argv) {
   fgs::CalibratorOptions options;
   options.estimate_noise = FLAGS_estimate_noise;
   options.allow_unobservable = FLAGS_allow_unobservable;
+  options.allow_unconverged = FLAGS_allow_unconverged;
   options.max_iterations = FLAGS_max_iterations;
   options.num_threads = FLAGS_threads;
   options.progress = !FLAGS_quiet;
@@ -118,8 +121,9 @@ int main(int argc, char** argv) {
   std::cout << "calibrated from " << logs.size() << " log(s) ("
             << result.num_rows << " rows, " << result.num_states << " states"
             << (truth_paths.empty() ? "" : ", with truths") << ") in "
-            << result.iterations << " solver iterations, final cost "
-            << result.final_cost << "\n";
+            << result.iterations << " solver iterations ("
+            << (result.converged ? "converged" : "NOT converged")
+            << "), final cost " << result.final_cost << "\n";
   for (const fgs::CalibratedParameter& p : result.parameters) {
     std::cout << "  " << p.name << ":";
     if (p.written) {

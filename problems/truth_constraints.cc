@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 
+#include "Eigen/LU"
 #include "ceres/manifold.h"
 #include "factors/angles.h"
 #include "problems/output_file.h"
@@ -120,6 +121,77 @@ void InitializeFromTruth(const StateTable& truth, FactorGraph* graph) {
         state[c] = StateIsAngle(graph->state_type, c) ? WrapAngle(v[c]) : v[c];
       }
     }
+  }
+}
+
+namespace {
+
+// Solves motion k (states k, k + 1) for zero residual in one of its states,
+// the other held. Keeps the start if Newton's method fails.
+void SolveMotion(FactorGraph* graph, int k, bool for_later) {
+  const ceres::CostFunction& cost = *graph->motion_costs[k];
+  const int n = graph->dim;
+  const int m = cost.num_residuals();
+  if (m != n) return;
+  double* x = graph->state(for_later ? k + 1 : k);
+  const Eigen::VectorXd start = Eigen::Map<Eigen::VectorXd>(x, n);
+  Eigen::VectorXd r(m);
+  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> jac(m,
+                                                                             n);
+  double* params[] = {graph->state(k), graph->state(k + 1)};
+  double* jacobians[] = {nullptr, nullptr};
+  jacobians[for_later ? 1 : 0] = jac.data();
+  Eigen::Map<Eigen::VectorXd> xv(x, n);
+  for (int it = 0; it < 6; ++it) {
+    if (!cost.Evaluate(params, r.data(), jacobians) || !r.allFinite() ||
+        !jac.allFinite()) {
+      xv = start;
+      return;
+    }
+    const Eigen::VectorXd dx = jac.fullPivLu().solve(r);
+    if (!dx.allFinite()) {
+      xv = start;
+      return;
+    }
+    xv -= dx;
+    if (dx.norm() < 1e-13 * (1.0 + xv.norm())) break;
+  }
+  if (!xv.allFinite()) xv = start;
+}
+
+}  // namespace
+
+void PredictFreeStates(const StateConstraints& constraints,
+                       FactorGraph* graph) {
+  const int num_states = graph->num_states();
+  auto anchored = [&](int k) {
+    return k < static_cast<int>(constraints.fixed.size()) &&
+           !constraints.fixed[k].empty();
+  };
+  int k = 0;
+  while (k < num_states) {
+    if (anchored(k)) {
+      ++k;
+      continue;
+    }
+    int end = k;  // the run [k, end) of free states
+    while (end < num_states && !anchored(end)) ++end;
+    const bool has_before = k > 0;
+    const bool has_after = end < num_states;
+    if (has_before || has_after) {
+      const double middle =
+          has_before && has_after
+              ? 0.5 * (graph->times[k - 1] + graph->times[end])
+              : (has_before ? graph->times[end - 1] + 1.0
+                            : graph->times[k] - 1.0);
+      for (int j = k; j < end && graph->times[j] <= middle; ++j) {
+        if (has_before) SolveMotion(graph, j - 1, /*for_later=*/true);
+      }
+      for (int j = end - 1; j >= k && graph->times[j] > middle; --j) {
+        if (has_after) SolveMotion(graph, j, /*for_later=*/false);
+      }
+    }
+    k = end;
   }
 }
 

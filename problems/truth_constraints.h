@@ -66,6 +66,17 @@ void ApplyTruth(const StateTable& truth, FactorGraph* graph,
 // before ApplyTruth.
 void InitializeFromTruth(const StateTable& truth, FactorGraph* graph);
 
+// Makes the free states consistent with the motion model next to the
+// truth: a state between two truth times is predicted by the motion model
+// (its residual solved for zero by Newton's method) from the nearer of its
+// neighbours on the way from the truth state at each end, forward from the
+// earlier one up to the middle of the run, backward from the later one
+// beyond it. Two states microseconds apart (a range between odometry rows)
+// are then consistent to rounding, where a linear interpolation would leave
+// a motion residual of 1e6 standard deviations and the solver would spend
+// its first iterations undoing it. Call after ApplyTruth.
+void PredictFreeStates(const StateConstraints& constraints, FactorGraph* graph);
+
 }  // namespace fgs
 
 #endif  // FGS_PROBLEMS_TRUTH_CONSTRAINTS_H_

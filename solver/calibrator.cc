@@ -62,6 +62,12 @@ std::vector<SharedBlock> FindSharedBlocks(const Setup& setup) {
   return blocks;
 }
 
+std::string Num(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%.3g", v);
+  return buf;
+}
+
 // One problem over every log.
 struct JointProblem {
   explicit JointProblem(const Setup& setup)
@@ -140,6 +146,7 @@ Status BuildJointProblem(const Setup& setup,
     if (logs[i].has_truth) {
       if (!warm_ok) InitializeFromTruth(logs[i].truth, &g);
       ApplyTruth(logs[i].truth, &g, &jp->constraints[i]);
+      if (!warm_ok) PredictFreeStates(jp->constraints[i], &g);
     }
     if (options.progress) {
       LOG(INFO) << "log " << i + 1 << "/" << logs.size() << " " << logs[i].path
@@ -395,12 +402,14 @@ Status MinimizeQr(const CalibratorOptions& options, ceres::Problem& problem,
   std::unique_ptr<BlockQr> qr;
   std::vector<Eigen::VectorXd> col_sq, gradient;
   std::vector<double> history;  // the cost at the start of each iteration
+  std::string reason;
   for (int it = 0; it < options.max_iterations; ++it) {
     ++*iterations;
     history.push_back(cost);
     if (it >= kStalledIterations &&
         history[it - kStalledIterations] - cost < kStalledDecrease) {
       *converged = true;
+      reason = "the cost no longer falls";
       break;
     }
     qr = std::make_unique<BlockQr>(sizes);
@@ -442,6 +451,7 @@ Status MinimizeQr(const CalibratorOptions& options, ceres::Problem& problem,
         cost = trial;
       }
       *converged = true;
+      reason = "the predicted decrease is negligible";
       break;
     }
     const double rho = (cost - trial) / predicted;
@@ -465,6 +475,10 @@ Status MinimizeQr(const CalibratorOptions& options, ceres::Problem& problem,
         return Status::Error("calibration: no step lowers the cost");
     }
   }
+  if (options.progress && *converged) {
+    LOG(INFO) << "square-root iterations: converged after " << *iterations
+              << ": " << reason;
+  }
   *final_cost = cost;
   return Status::Ok();
 }
@@ -473,6 +487,7 @@ Status MinimizeQr(const CalibratorOptions& options, ceres::Problem& problem,
 struct Pass {
   std::unique_ptr<JointProblem> jp;
   int iterations = 0;
+  bool converged = false;
   double final_cost = 0.0;
   // Per shared block: the covariance (empty if undetermined) with and
   // without the logs' first-state priors.
@@ -639,6 +654,44 @@ Status EstimateNoise(const Setup& setup, JointProblem* jp, const Layout& layout,
   return Status::Ok();
 }
 
+// The cost at the solution by factor kind: each sensor's rows, the motion
+// factors, the first-state priors. A share far above half the residual count
+// says that the model and the data disagree there.
+void LogCostBreakdown(const Setup& setup, JointProblem& jp) {
+  std::vector<double> cost(setup.sensors.size(), 0.0);
+  std::vector<int> dims(setup.sensors.size(), 0);
+  double motion = 0.0, prior = 0.0;
+  int motion_dims = 0;
+  auto eval = [&](ceres::ResidualBlockId id) {
+    double c = 0.0;
+    jp.problem.EvaluateResidualBlock(id, /*apply_loss_function=*/true, &c,
+                                     nullptr, nullptr);
+    return c;
+  };
+  for (const auto& g : jp.graphs) {
+    for (const MeasurementEntry& e : g->measurements) {
+      cost[e.sensor] += eval(e.id);
+      dims[e.sensor] += setup.sensors[e.sensor].type->dim;
+    }
+    for (ceres::ResidualBlockId id : g->motion) {
+      motion += eval(id);
+      motion_dims +=
+          jp.problem.GetCostFunctionForResidualBlock(id)->num_residuals();
+    }
+    prior += eval(g->prior);
+  }
+  std::string text =
+      "cost by factor (cost / residuals; about 0.5 if the noise is right):";
+  for (size_t s = 0; s < cost.size(); ++s) {
+    if (dims[s] == 0) continue;
+    text += " " + setup.sensors[s].name + " " + Num(cost[s]) + "/" +
+            std::to_string(dims[s]);
+  }
+  text += ", motion " + Num(motion) + "/" + std::to_string(motion_dims) +
+          ", first-state priors " + Num(prior);
+  LOG(INFO) << text;
+}
+
 Status RunPass(const Setup& setup, const std::vector<CalibrationLog>& logs,
                const std::vector<SharedBlock>& shared_blocks,
                const std::set<int>& held, const JointProblem* warm,
@@ -661,10 +714,17 @@ Status RunPass(const Setup& setup, const std::vector<CalibrationLog>& logs,
       &qr_iterations, &converged, &pass->final_cost));
   pass->iterations =
       static_cast<int>(summary.iterations.size()) - 1 + qr_iterations;
-  if (!converged) {
+  if (options.progress) LogCostBreakdown(setup, jp);
+  pass->converged = converged;
+  if (!converged && !options.allow_unconverged) {
     return Status::Error("calibration: the solver did not converge in " +
                          std::to_string(pass->iterations) +
-                         " iterations; raise --max_iterations");
+                         " iterations; raise --max_iterations (or "
+                         "--allow_unconverged writes the result anyway)");
+  }
+  if (!converged) {
+    LOG(WARNING) << "the solver did not converge in " << pass->iterations
+                 << " iterations";
   }
   if (options.progress) {
     LOG(INFO) << "solved: " << pass->iterations << " iterations, final cost "
@@ -742,12 +802,6 @@ std::string Join(const std::vector<std::string>& parts,
   std::string out;
   for (const std::string& p : parts) out += (out.empty() ? "" : sep) + p;
   return out;
-}
-
-std::string Num(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof(buf), "%.3g", v);
-  return buf;
 }
 
 }  // namespace
@@ -876,6 +930,7 @@ Status Calibrate(const Setup& setup, const std::vector<CalibrationLog>& logs,
   JointProblem& jp = *pass->jp;
   result->setup = work;
   result->final_cost = pass->final_cost;
+  result->converged = pass->converged;
   for (const auto& g : jp.graphs) result->num_states += g->num_states();
   for (const CalibrationLog& log : logs)
     result->num_rows += static_cast<int>(log.rows.size());
@@ -926,6 +981,23 @@ Status Calibrate(const Setup& setup, const std::vector<CalibrationLog>& logs,
     }
     if (!c.observable) {
       result->unobservable.push_back(c.name + " is not observable: " + c.why);
+    }
+    // A prior-data conflict: the estimate far out in its prior's tail says
+    // that the prior, or the model, does not fit the data.
+    if (c.observable && p.has_prior && c.cov.size() > 0) {
+      for (int k = 0; k < b.dim; ++k) {
+        const double z =
+            std::abs(c.value[k] - p.value[k]) / std::sqrt(p.prior_cov(k, k));
+        if (z > kPriorConflict) {
+          LOG(WARNING) << c.name << " is " << Num(z)
+                       << " prior std from its prior mean"
+                       << (b.dim > 1
+                               ? " (component " + std::to_string(k + 1) + ")"
+                               : "")
+                       << ": the prior, or the model, disagrees with the data";
+          break;
+        }
+      }
     }
     // Written when the full problem determines it.
     c.written = c.cov.size() > 0 && IsSymmetricPositiveDefinite(c.cov);

@@ -57,6 +57,10 @@ namespace fgs {
 // (1/0.9^2 - 1 = 0.23): the estimate is mostly the prior.
 constexpr double kUnobservableStdRatio = 0.9;
 
+// An estimate more than this many prior std from its prior mean is warned
+// about (a Gaussian prior puts 6e-5 of its mass there).
+constexpr double kPriorConflict = 4.0;
+
 struct CalibrationLog {
   std::string path;               // names the log in messages
   std::vector<Measurement> rows;  // sorted and checked (ReadLog)
@@ -77,6 +81,9 @@ struct CalibratorOptions {
   // a prior stay as they were (to be estimated), those with one get their
   // posterior (which is then mostly the prior).
   bool allow_unobservable = false;
+  // Write the result, with a warning, when the solver stops at
+  // max_iterations without converging (CalibrationResult::converged).
+  bool allow_unconverged = false;
   int max_iterations = 100;   // solver iterations per solve
   int max_noise_rounds = 50;  // rounds of solve and re-estimate
   // Stop re-estimating R when every std changes by less than this fraction
@@ -125,6 +132,7 @@ struct CalibrationResult {
   std::vector<NoiseEstimate> noise;       // with estimate_noise
   std::vector<std::string> unobservable;  // one message per parameter
   int iterations = 0;                     // solver iterations, all solves
+  bool converged = true;                  // false only with allow_unconverged
   int solves = 0;
   int noise_rounds = 0;
   double final_cost = 0.0;

@@ -1,0 +1,104 @@
+// The Plaza2 pipeline (tools/plaza_pipeline.sh, docs/plaza2.md) on real
+// data: ../shared/data/plaza2, cut to its first 120 s to keep the test short
+// (the converter takes any folder of that shape). Converts, calibrates with
+// the truth, smooths with and without the calibration, and checks that the
+// calibration lowers the position error, and what it found.
+
+#include <sys/wait.h>
+
+#include <cmath>
+#include <cstdlib>
+#include <fstream>
+#include <map>
+#include <sstream>
+#include <string>
+
+#include "gtest/gtest.h"
+#include "problems/setup.h"
+#include "tests/test_util.h"
+
+namespace fgs {
+namespace {
+
+using testing::MakeTempDir;
+using testing::ReadText;
+using testing::WriteText;
+
+// Copies the CSV's header and the rows whose first field is at most t_max.
+void CropCsv(const std::string& from, const std::string& to, double t_max) {
+  std::ifstream in(from);
+  ASSERT_TRUE(in.good()) << from;
+  std::string line, out;
+  bool header = true;
+  while (std::getline(in, line)) {
+    if (header || std::stod(line.substr(0, line.find(','))) <= t_max)
+      out += line + "\n";
+    header = false;
+  }
+  WriteText(to, out);
+}
+
+double FirstTime(const std::string& path) {
+  std::ifstream in(path);
+  std::string line;
+  std::getline(in, line);  // header
+  std::getline(in, line);
+  return std::stod(line.substr(0, line.find(',')));
+}
+
+TEST(PlazaPipeline, CalibrationLowersThePositionError) {
+  const std::string data = testing::SharedDir() + "/data/plaza2";
+  const std::string dir = MakeTempDir();
+  const std::string in = dir + "/plaza2_120s";
+  const std::string work = dir + "/work";
+  ASSERT_EQ(std::system(("mkdir -p " + in).c_str()), 0);
+  // The first 120 s: the 21 s standstill at the start and about 400 m of
+  // driving. Ranges only up to the truth's last time, which must cover them.
+  const double t_end = FirstTime(data + "/ground_truth.csv") + 120.0;
+  CropCsv(data + "/ground_truth.csv", in + "/ground_truth.csv", t_end);
+  CropCsv(data + "/odometry.csv", in + "/odometry.csv", t_end);
+  CropCsv(data + "/ranges.csv", in + "/ranges.csv", t_end - 0.1);
+  WriteText(in + "/beacons.csv", ReadText(data + "/beacons.csv"));
+
+  const std::string cmd = "FGS_PIPELINE_QUICK=1 " + testing::SourceDir() +
+                          "/tools/plaza_pipeline.sh " + in + " " + work + " " +
+                          testing::BinaryDir() + " >" + dir + "/out.txt 2>&1";
+  const int status = std::system(cmd.c_str());
+  const std::string out = ReadText(dir + "/out.txt");
+  ASSERT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 0) << out;
+  std::map<std::string, double> rmse;
+  std::istringstream lines(out);
+  std::string line;
+  while (std::getline(lines, line)) {
+    std::istringstream f(line);
+    std::string tag, name;
+    double value;
+    if (f >> tag >> name >> value && tag == "rmse") rmse[name] = value;
+  }
+  ASSERT_EQ(rmse.count("uncalibrated"), 1u) << out;
+  ASSERT_EQ(rmse.count("calibrated"), 1u) << out;
+  ASSERT_EQ(rmse.count("dead_reckoning"), 1u) << out;
+  std::printf("%s", out.c_str());
+  EXPECT_LT(rmse["calibrated"], rmse["uncalibrated"]) << out;
+  EXPECT_LT(rmse["calibrated"], rmse["dead_reckoning"]) << out;
+
+  // What the calibration found: the ranges read about 6.9 % long, for every
+  // beacon (the converter's direct fit against the truth, docs/plaza2.md).
+  fgs::Setup calibrated;
+  const Status s = LoadSetup(work + "/calibrated.yaml", &calibrated);
+  ASSERT_TRUE(s.ok()) << s.message();
+  int beacons = 0;
+  for (const SensorSpec& sensor : calibrated.sensors) {
+    if (sensor.name.rfind("beacon_", 0) != 0) continue;
+    ++beacons;
+    ASSERT_TRUE(sensor.scale.has_value && sensor.scale.cov_given)
+        << sensor.name;
+    const double std = std::sqrt(sensor.scale.prior_cov(0, 0));
+    EXPECT_NEAR(sensor.scale.value[0], 0.069, 4.0 * std + 0.002) << sensor.name;
+  }
+  EXPECT_EQ(beacons, 4);
+  if (!HasFailure()) std::system(("rm -rf " + dir).c_str());
+}
+
+}  // namespace
+}  // namespace fgs

@@ -1,0 +1,87 @@
+#!/bin/sh
+# The Plaza2 real-data pipeline (docs/plaza2.md, Results):
+#   1. convert the data set (tools/plaza_to_fgs.py),
+#   2. calibrate on it with its truth (fgs_calibrate), once with every bias
+#      and scale setup.yaml asks for, once without the wheel's scale (see
+#      docs/plaza2.md: held at 10 Hz, the truth's heading is the vehicle's,
+#      not the direction of travel the ct model's heading is, and the solver
+#      then fakes a wheel scale),
+#   3. smooth the log (fgs_smooth): uncalibrated (setup_nominal.yaml), with
+#      each calibration, and with biases and scales estimated jointly
+#      (setup.yaml),
+#   4. compare each with the truth (fgs_evaluate) and with dead reckoning
+#      (tools/dead_reckoning.py).
+#
+# usage: tools/plaza_pipeline.sh [INPUT_DIR [WORK_DIR [BUILD_DIR]]]
+#   INPUT_DIR  a Plaza-shaped folder (default ../shared/data/plaza2)
+#   WORK_DIR   where the outputs go (default /tmp/fgs_plaza2)
+#   BUILD_DIR  the build tree with the programs (default build)
+# FGS_PIPELINE_QUICK=1 runs only the uncalibrated and the calibrated smoothing
+# (the ctest). Prints a table, and one line `rmse NAME METRES` per run.
+set -eu
+
+ROOT=$(cd "$(dirname "$0")/.." && pwd)
+IN=${1:-$ROOT/../shared/data/plaza2}
+WORK=${2:-/tmp/fgs_plaza2}
+BUILD=${3:-$ROOT/build}
+QUICK=${FGS_PIPELINE_QUICK:-0}
+PY=/usr/bin/python3
+mkdir -p "$WORK"
+
+rmse() {  # estimates.csv -> position RMSE against the truth
+  "$BUILD/fgs_evaluate" --estimates="$1" --truth="$WORK/truth.csv" |
+    sed -n 's/^position_rmse //p'
+}
+
+converged() {  # program output -> "converged" or "NOT converged"
+  if grep -q "NOT converged" "$1"; then echo "NOT converged"; else echo "converged"; fi
+}
+
+smooth() {  # NAME SETUP
+  "$BUILD/fgs_smooth" --setup="$2" --log="$WORK/log.csv" \
+    --out="$WORK/estimates_$1.csv" --biases_out="$WORK/biases_$1.csv" \
+    --allow_unconverged >"$WORK/smooth_$1.txt" 2>&1
+  echo "$1 $(rmse "$WORK/estimates_$1.csv") $(converged "$WORK/smooth_$1.txt")" \
+    >>"$WORK/results.txt"
+}
+
+calibrate() {  # NAME SETUP
+  "$BUILD/fgs_calibrate" --setup="$2" --logs="$WORK/log.csv" \
+    --truths="$WORK/truth.csv" --out="$WORK/$1.yaml" --allow_unconverged \
+    >"$WORK/calibrate_$1.txt" 2>"$WORK/calibrate_$1.log"
+}
+
+echo "plaza pipeline: $IN -> $WORK"
+"$PY" "$ROOT/tools/plaza_to_fgs.py" "$IN" "$WORK" >"$WORK/convert.txt"
+: >"$WORK/results.txt"
+
+calibrate calibrated "$WORK/setup.yaml"
+smooth uncalibrated "$WORK/setup_nominal.yaml"
+smooth calibrated "$WORK/calibrated.yaml"
+if [ "$QUICK" != 1 ]; then
+  # setup.yaml without the wheel's scale entry.
+  sed '/^  wheel:/,/^  [a-z]/{/^    scale:/d}' "$WORK/setup.yaml" \
+    >"$WORK/setup_no_wheel_scale.yaml"
+  calibrate calibrated_no_wheel_scale "$WORK/setup_no_wheel_scale.yaml"
+  smooth calibrated_no_wheel_scale "$WORK/calibrated_no_wheel_scale.yaml"
+  smooth joint "$WORK/setup.yaml"
+fi
+DR=$("$PY" "$ROOT/tools/dead_reckoning.py" "$IN" | sed -n 's/^dead_reckoning_rmse //p')
+
+echo
+echo "calibration (fgs_calibrate with the truth, setup.yaml):"
+sed 's/^/  /' "$WORK/calibrate_calibrated.txt"
+grep -h "warning" "$WORK/calibrate_calibrated.log" | sed 's/^/  /' || true
+if [ "$QUICK" != 1 ]; then
+  echo "calibration without the wheel scale:"
+  sed 's/^/  /' "$WORK/calibrate_calibrated_no_wheel_scale.txt"
+fi
+echo
+printf '%-28s %10s\n' "run" "position RMSE (m)"
+printf '%-28s %10.3f\n' "dead reckoning (raw)" "$DR"
+while read -r name value state; do
+  printf '%-28s %10.3f  %s\n' "$name" "$value" "$state"
+done <"$WORK/results.txt"
+echo
+echo "rmse dead_reckoning $DR"
+while read -r name value state; do echo "rmse $name $value"; done <"$WORK/results.txt"
