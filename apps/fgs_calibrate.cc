@@ -109,6 +109,7 @@ int main(int argc, char** argv) {
 
   fgs::Setup setup;
   if (s = fgs::LoadSetup(FLAGS_setup, &setup); !s.ok()) return Fail(s);
+  if (s = fgs::CheckCalibrationTargets(setup); !s.ok()) return Fail(s);
   std::vector<fgs::CalibrationLog> logs;
   if (s = fgs::LoadCalibrationLogs(setup, log_paths, truth_paths, &logs);
       !s.ok())

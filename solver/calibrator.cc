@@ -851,9 +851,7 @@ Status LoadCalibrationLogs(const Setup& setup,
   return Status::Ok();
 }
 
-Status Calibrate(const Setup& setup, const std::vector<CalibrationLog>& logs,
-                 const CalibratorOptions& options, CalibrationResult* result) {
-  *result = CalibrationResult();
+Status CheckCalibrationTargets(const Setup& setup) {
   const std::vector<SharedBlock> shared_blocks = FindSharedBlocks(setup);
   bool any_target = false;
   for (const SharedBlock& b : shared_blocks) any_target |= b.target;
@@ -862,6 +860,14 @@ Status Calibrate(const Setup& setup, const std::vector<CalibrationLog>& logs,
                           "the setup asks for no calibration: give a sensor a "
                           "bias or scale with model: constant and no value");
   }
+  return Status::Ok();
+}
+
+Status Calibrate(const Setup& setup, const std::vector<CalibrationLog>& logs,
+                 const CalibratorOptions& options, CalibrationResult* result) {
+  *result = CalibrationResult();
+  const std::vector<SharedBlock> shared_blocks = FindSharedBlocks(setup);
+  FGS_RETURN_IF_ERROR(CheckCalibrationTargets(setup));
   if (logs.empty()) return Status::Error("no logs to calibrate from");
 
   Setup work = setup;

@@ -68,6 +68,11 @@ struct CalibrationLog {
   StateTable truth;
 };
 
+// An error unless the setup asks for some calibration (a bias or scale with
+// model: constant and no value). Calibrate checks it too; a program checks
+// it first, before reading the logs.
+Status CheckCalibrationTargets(const Setup& setup);
+
 // Reads the logs and truths (one truth per log, in the same order, or none)
 // and checks each truth against its log.
 Status LoadCalibrationLogs(const Setup& setup,

@@ -622,9 +622,21 @@ TEST(FgsCalibrate, WritesASetupThatFgsSmoothReads) {
 
 TEST(FgsCalibrate, UnobservableOffsetFailsByNameAndWritesNothing) {
   const Files f = WriteScenario();
-  auto r =
-      RunProgram("fgs_calibrate",
-                 "--setup=" + f.setup + " --logs=" + f.log + " --out=" + f.out);
+  // The progress lines (glog INFO, live) come before the verdict; the error
+  // is the last line, and with --quiet the only one.
+  const std::string args =
+      "--setup=" + f.setup + " --logs=" + f.log + " --out=" + f.out;
+  auto r = RunProgram("fgs_calibrate", args);
+  EXPECT_NE(r.exit_code, 0);
+  const size_t last = r.err.rfind('\n', r.err.size() - 2);
+  const std::string last_line =
+      r.err.substr(last == std::string::npos ? 0 : last + 1);
+  EXPECT_EQ(last_line.find(
+                "fgs_calibrate: error: sensor 'gnss' bias is not observable"),
+            0u)
+      << r.err;
+  EXPECT_FALSE(FileExists(f.out));
+  r = RunProgram("fgs_calibrate", args + " --quiet");
   EXPECT_NE(r.exit_code, 0);
   EXPECT_NE(r.err.find("sensor 'gnss' bias is not observable"),
             std::string::npos)
