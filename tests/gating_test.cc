@@ -319,5 +319,47 @@ TEST(FilterGate, GatedDistanceRowLeavesTheNextIntervalIntact) {
   }
 }
 
+// The filter's side of it: an integrated gyro (heading_change: h is the
+// heading change between the interval's two ends). If the filter did not
+// restart the interval's clone at the gated row, the next row would be
+// predicted over two intervals (omega dt = 0.01 rad off, 10 sigma, with a
+// turn rate the motion model holds nearly constant) and gated too.
+constexpr char kGyroSetup[] = R"(
+state: ct
+motion: {q_speed: 0.05, q_turn_rate: 1.0e-6}
+prior:
+  t: 0.0
+  mean: [0, 0, 8, 0.5, 0.05]
+  std: [2, 2, 0.5, 0.1, 0.02]
+sensors:
+  gnss:
+    type: gnss_position
+    std: [2.0, 2.0]
+    rate: 1.0
+  gyro:
+    type: heading_change
+    std: [0.001]
+    rate: 5.0
+    gate: 0.999
+)";
+
+TEST(FilterGate, GatedHeadingChangeRowRestartsTheFiltersInterval) {
+  const fgs::Setup setup = Parse(kGyroSetup);
+  std::vector<Measurement> rows = Simulated(setup, 30.0, 6);
+  const int gyro = setup.FindSensor("gyro");
+  int bad = -1, count = 0;
+  for (size_t i = 0; i < rows.size() && bad < 0; ++i) {
+    if (rows[i].sensor == gyro && ++count == 60) bad = static_cast<int>(i);
+  }
+  ASSERT_GE(bad, 0);
+  rows[bad].y[0] += 0.05;  // 50 sigma
+  FactorGraph graph;
+  ASSERT_TRUE(BuildFactorGraph(setup, rows, "log.csv", &graph).ok());
+  std::vector<GatedMeasurement> gated;
+  InitializeStates(InitialGuess::kFilter, &graph, &gated);
+  ASSERT_EQ(gated.size(), 1u);
+  EXPECT_EQ(graph.measurements[gated[0].measurement].row, bad);
+}
+
 }  // namespace
 }  // namespace fgs
