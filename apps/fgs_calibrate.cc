@@ -97,6 +97,14 @@ int main(int argc, char** argv) {
         " file(s) but --logs names " + std::to_string(log_paths.size()) +
         ": give one truth per log, in the same order"));
   }
+  {
+    std::vector<std::pair<std::string, std::string>> inputs = {
+        {"setup", FLAGS_setup}};
+    for (const std::string& p : log_paths) inputs.push_back({"logs", p});
+    for (const std::string& p : truth_paths) inputs.push_back({"truths", p});
+    if (s = fgs::CheckOutputs(inputs, {{"out", FLAGS_out}}); !s.ok())
+      return Fail(s);
+  }
   if (FLAGS_quiet) FLAGS_minloglevel = 1;
 
   fgs::CalibratorOptions options;

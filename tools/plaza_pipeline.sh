@@ -71,7 +71,8 @@ DR=$("$PY" "$ROOT/tools/dead_reckoning.py" "$IN" | sed -n 's/^dead_reckoning_rms
 echo
 echo "calibration (fgs_calibrate with the truth, setup.yaml):"
 sed 's/^/  /' "$WORK/calibrate_calibrated.txt"
-grep -h "warning" "$WORK/calibrate_calibrated.log" | sed 's/^/  /' || true
+# glog's held-back warnings (lines "W<date> <time> <thread> <file:line>] ...").
+grep -h '^W' "$WORK/calibrate_calibrated.log" | sed 's/^[^]]*\] /  warning: /' || true
 if [ "$QUICK" != 1 ]; then
   echo "calibration without the wheel scale:"
   sed 's/^/  /' "$WORK/calibrate_calibrated_no_wheel_scale.txt"
