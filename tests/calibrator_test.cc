@@ -611,7 +611,7 @@ TEST(FgsCalibrate, WritesASetupThatFgsSmoothReads) {
   EXPECT_NE(r.out.find("sensor 'gnss' bias:"), std::string::npos) << r.out;
   // Progress: a line per log loaded, a line per solver iteration.
   EXPECT_NE(r.err.find("loaded " + f.log), std::string::npos) << r.err;
-  EXPECT_NE(r.err.find("iteration 1:"), std::string::npos) << r.err;
+  EXPECT_NE(r.err.find("iteration 0:"), std::string::npos) << r.err;
   const auto s =
       RunProgram("fgs_smooth", "--setup=" + f.out + " --log=" + f.log +
                                    " --out=" + f.dir + "/est.csv");
