@@ -28,8 +28,8 @@ class DeferredLog : public google::LogSink {
             const char* base_filename, int line,
             const google::LogMessageTime& time, const char* message,
             size_t length) override {
-    const std::string text = ToString(severity, base_filename, line, time,
-                                      message, length);
+    const std::string text =
+        ToString(severity, base_filename, line, time, message, length);
     std::lock_guard<std::mutex> lock(mutex_);
     if (severity < google::GLOG_WARNING) {
       std::cerr << text << std::endl;
@@ -128,8 +128,8 @@ int Fail(const Status& status) {
     }
   }
   if (message.size() > 1000) {
-    message = message.substr(0, 600) + " ... " +
-              message.substr(message.size() - 300);
+    message =
+        message.substr(0, 600) + " ... " + message.substr(message.size() - 300);
   }
   std::cerr << program_name << ": error: " << message << std::endl;
   return 1;
@@ -156,12 +156,12 @@ Status CheckOutputs(
     std::string folder = std::filesystem::path(path).parent_path().string();
     if (folder.empty()) folder = ".";
     if (!std::filesystem::is_directory(folder, error)) {
-      return Status::AtLine(path, 0, "--" + name + ": the folder " + folder +
-                                         " does not exist");
+      return Status::AtLine(
+          path, 0, "--" + name + ": the folder " + folder + " does not exist");
     }
     if (access(folder.c_str(), W_OK) != 0) {
-      return Status::AtLine(path, 0, "--" + name + ": the folder " + folder +
-                                         " is not writable");
+      return Status::AtLine(
+          path, 0, "--" + name + ": the folder " + folder + " is not writable");
     }
   }
   // The same file: the same path once resolved, or (hard links) the same

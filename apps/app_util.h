@@ -18,7 +18,8 @@ void InitProgram(const char* usage, int* argc, char*** argv);
 int Fail(const Status& status);
 
 // An error unless every flag named has a non-empty value.
-Status RequireFlags(const std::vector<std::pair<std::string, std::string>>& flags);
+Status RequireFlags(
+    const std::vector<std::pair<std::string, std::string>>& flags);
 
 // An error if any positional arguments remain.
 Status NoPositionalArguments(int argc, char** argv);

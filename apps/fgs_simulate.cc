@@ -6,13 +6,16 @@
 #include "apps/app_util.h"
 #include "gflags/gflags.h"
 #include "problems/log.h"
+#include "problems/output_file.h"
 #include "problems/setup.h"
 #include "problems/simulator.h"
-#include "problems/output_file.h"
 #include "problems/trajectory.h"
 
-DEFINE_string(setup, "", "sensor setup (YAML); each sensor's `rate` (Hz, default 1) sets its row rate");
-DEFINE_double(duration, 0.0, "seconds to simulate after the prior's time (> 0)");
+DEFINE_string(setup, "",
+              "sensor setup (YAML); each sensor's `rate` (Hz, default 1) sets "
+              "its row rate");
+DEFINE_double(duration, 0.0,
+              "seconds to simulate after the prior's time (> 0)");
 DEFINE_uint64(seed, 1, "random seed");
 DEFINE_string(log, "", "output: the measurement log (CSV)");
 DEFINE_string(truth, "", "output: the true state at every state time (CSV)");
@@ -28,8 +31,12 @@ int main(int argc, char** argv) {
       &argc, &argv);
   using fgs::Fail;
   fgs::Status s = fgs::NoPositionalArguments(argc, argv);
-  if (s.ok()) s = fgs::RequireFlags({{"setup", FLAGS_setup}, {"log", FLAGS_log}, {"truth", FLAGS_truth}});
-  if (s.ok()) s = fgs::CheckOutputs({{"setup", FLAGS_setup}}, {{"log", FLAGS_log}, {"truth", FLAGS_truth}});
+  if (s.ok())
+    s = fgs::RequireFlags(
+        {{"setup", FLAGS_setup}, {"log", FLAGS_log}, {"truth", FLAGS_truth}});
+  if (s.ok())
+    s = fgs::CheckOutputs({{"setup", FLAGS_setup}},
+                          {{"log", FLAGS_log}, {"truth", FLAGS_truth}});
   if (!s.ok()) return Fail(s);
   // The truth is integrated in steps of 5 ms: 1e6 s is 2e8 steps, about a
   // minute; 1e7 s would take ten.
@@ -40,25 +47,31 @@ int main(int argc, char** argv) {
   if (s = fgs::LoadSetup(FLAGS_setup, &setup); !s.ok()) return Fail(s);
   // Bound the memory: at most 5e7 rows in all (a few GB), not per sensor.
   double total_rows = 0.0;
-  for (const fgs::SensorSpec& sensor : setup.sensors) total_rows += FLAGS_duration * sensor.rate;
+  for (const fgs::SensorSpec& sensor : setup.sensors)
+    total_rows += FLAGS_duration * sensor.rate;
   if (total_rows > 5e7) {
-    return Fail(fgs::Status::AtLine(FLAGS_setup, 0,
-                                    "--duration times the sensors' rates gives " +
-                                        fgs::FormatDouble(std::round(total_rows)) +
-                                        " rows, more than 5e7: lower the rates or the duration"));
+    return Fail(fgs::Status::AtLine(
+        FLAGS_setup, 0,
+        "--duration times the sensors' rates gives " +
+            fgs::FormatDouble(std::round(total_rows)) +
+            " rows, more than 5e7: lower the rates or the duration"));
   }
   fgs::Simulation sim;
-  if (s = fgs::Simulate(setup, FLAGS_duration, FLAGS_seed, &sim); !s.ok()) return Fail(s);
+  if (s = fgs::Simulate(setup, FLAGS_duration, FLAGS_seed, &sim); !s.ok())
+    return Fail(s);
   if (sim.rows.empty()) {
-    return Fail(fgs::Status::Error("no rows: the duration is shorter than every sensor's period"));
+    return Fail(fgs::Status::Error(
+        "no rows: the duration is shorter than every sensor's period"));
   }
   if (s = fgs::WriteLog(FLAGS_log, setup, sim.rows); !s.ok()) return Fail(s);
   std::string truth = "t";
-  for (int i = 1; i <= setup.state_dim(); ++i) truth += ",x" + std::to_string(i);
+  for (int i = 1; i <= setup.state_dim(); ++i)
+    truth += ",x" + std::to_string(i);
   truth += "\n";
   for (size_t k = 0; k < sim.t.size(); ++k) {
     truth += fgs::FormatDouble(sim.t[k]);
-    for (int i = 0; i < sim.x[k].size(); ++i) truth += "," + fgs::FormatDouble(sim.x[k][i]);
+    for (int i = 0; i < sim.x[k].size(); ++i)
+      truth += "," + fgs::FormatDouble(sim.x[k][i]);
     truth += "\n";
   }
   if (s = fgs::WriteFileAtomically(FLAGS_truth, truth); !s.ok()) return Fail(s);
@@ -69,6 +82,7 @@ int main(int argc, char** argv) {
     for (int i = 0; i < b.size(); ++i) std::cout << " " << b[i];
     std::cout << "\n";
   }
-  for (const auto& [name, k] : sim.scales) std::cout << "  true scale " << name << ": " << k << "\n";
+  for (const auto& [name, k] : sim.scales)
+    std::cout << "  true scale " << name << ": " << k << "\n";
   return 0;
 }

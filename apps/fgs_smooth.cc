@@ -12,12 +12,17 @@
 DEFINE_string(setup, "", "sensor setup (YAML)");
 DEFINE_string(log, "", "measurement log (CSV: t,sensor,y1[,y2])");
 DEFINE_string(out, "", "output: every state with its covariance (CSV)");
-DEFINE_string(biases_out, "", "output: every estimated bias and scale with its covariance (CSV)");
-DEFINE_string(initial_guess, "smoother",
-              "starting point: smoother (EKF + RTS pass), filter (EKF pass) or prior");
+DEFINE_string(
+    biases_out, "",
+    "output: every estimated bias and scale with its covariance (CSV)");
+DEFINE_string(
+    initial_guess, "smoother",
+    "starting point: smoother (EKF + RTS pass), filter (EKF pass) or prior");
 DEFINE_int32(max_iterations, 500, "solver iterations at most (1 to 10000)");
 DEFINE_int32(threads, 1, "threads for the solver (1 to 64)");
-DEFINE_bool(allow_unconverged, false, "write the result, with a warning, even if the solver did not converge");
+DEFINE_bool(
+    allow_unconverged, false,
+    "write the result, with a warning, even if the solver did not converge");
 DEFINE_bool(progress, false, "log every solver iteration");
 
 int main(int argc, char** argv) {
@@ -29,10 +34,13 @@ int main(int argc, char** argv) {
       &argc, &argv);
   using fgs::Fail;
   fgs::Status s = fgs::NoPositionalArguments(argc, argv);
-  if (s.ok()) s = fgs::RequireFlags({{"setup", FLAGS_setup}, {"log", FLAGS_log}, {"out", FLAGS_out}});
+  if (s.ok())
+    s = fgs::RequireFlags(
+        {{"setup", FLAGS_setup}, {"log", FLAGS_log}, {"out", FLAGS_out}});
   if (s.ok()) {
-    s = fgs::CheckOutputs({{"setup", FLAGS_setup}, {"log", FLAGS_log}},
-                           {{"out", FLAGS_out}, {"biases_out", FLAGS_biases_out}});
+    s = fgs::CheckOutputs(
+        {{"setup", FLAGS_setup}, {"log", FLAGS_log}},
+        {{"out", FLAGS_out}, {"biases_out", FLAGS_biases_out}});
   }
   if (!s.ok()) return Fail(s);
   fgs::SmootherOptions options;
@@ -43,8 +51,9 @@ int main(int argc, char** argv) {
   } else if (FLAGS_initial_guess == "prior") {
     options.initial_guess = fgs::InitialGuess::kPrior;
   } else {
-    return Fail(fgs::Status::Error("--initial_guess must be smoother, filter or prior, not '" +
-                                   FLAGS_initial_guess + "'"));
+    return Fail(fgs::Status::Error(
+        "--initial_guess must be smoother, filter or prior, not '" +
+        FLAGS_initial_guess + "'"));
   }
   if (FLAGS_max_iterations < 1 || FLAGS_max_iterations > 10000) {
     return Fail(fgs::Status::Error("--max_iterations must be in 1..10000"));
@@ -62,21 +71,25 @@ int main(int argc, char** argv) {
   std::vector<fgs::Measurement> rows;
   if (s = fgs::ReadLog(FLAGS_log, setup, &rows); !s.ok()) return Fail(s);
   fgs::SmootherResult result;
-  if (s = fgs::SmoothLog(setup, rows, FLAGS_log, options, &result); !s.ok()) return Fail(s);
+  if (s = fgs::SmoothLog(setup, rows, FLAGS_log, options, &result); !s.ok())
+    return Fail(s);
   if (!result.converged) {
     std::cerr << "fgs_smooth: warning: " << FLAGS_log
               << ": the solver did not converge (" << result.summary.message
               << "); writing the unconverged estimates (--allow_unconverged)\n";
   }
-  if (s = fgs::WriteEstimates(FLAGS_out, result.t, result.x, result.P); !s.ok()) return Fail(s);
+  if (s = fgs::WriteEstimates(FLAGS_out, result.t, result.x, result.P); !s.ok())
+    return Fail(s);
   if (!FLAGS_biases_out.empty()) {
-    if (s = fgs::WriteParameterEstimates(FLAGS_biases_out, result.parameters); !s.ok()) {
+    if (s = fgs::WriteParameterEstimates(FLAGS_biases_out, result.parameters);
+        !s.ok()) {
       return Fail(s);
     }
   }
   std::cout << "smoothed " << result.t.size() << " states from " << rows.size()
             << " rows in " << result.summary.iterations.size() - 1
-            << " iterations (" << (result.converged ? "converged" : "NOT converged")
+            << " iterations ("
+            << (result.converged ? "converged" : "NOT converged")
             << "), final cost " << result.final_cost << "\n";
   // Gated rows per sensor, with the log lines of the first few.
   for (size_t i = 0; i < result.gated_per_sensor.size(); ++i) {

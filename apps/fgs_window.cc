@@ -46,7 +46,7 @@ Status Run() {
       {{"setup", FLAGS_setup}, {"log", FLAGS_log}, {"out", FLAGS_out}}));
   FGS_RETURN_IF_ERROR(
       CheckOutputs({{"setup", FLAGS_setup}, {"log", FLAGS_log}},
-                    {{"out", FLAGS_out}, {"lagged_out", FLAGS_lagged_out}}));
+                   {{"out", FLAGS_out}, {"lagged_out", FLAGS_lagged_out}}));
   WindowOptions options;
   const bool by_count =
       !gflags::GetCommandLineFlagInfoOrDie("window").is_default;
@@ -105,9 +105,11 @@ Status Run() {
     if (m.t != previous_t && std::abs(m.t - previous_t) < 1e-9) {
       return Status::AtLine(
           FLAGS_log, m.line,
-          "time " + FormatDouble(m.t) + " is within 1e-9 s of the previous "
-          "row's (or the prior's) time but not equal (distinct times must be "
-          "at least 1e-9 s apart; give simultaneous rows the same time)");
+          "time " + FormatDouble(m.t) +
+              " is within 1e-9 s of the previous "
+              "row's (or the prior's) time but not equal (distinct times must "
+              "be "
+              "at least 1e-9 s apart; give simultaneous rows the same time)");
     }
     previous_t = m.t;
     // A later time completes the times before it.

@@ -143,8 +143,8 @@ class CtMotionFactor {
     residual[0] = (along - gain * lateral) / along_given_lateral_std;
     residual[1] = lateral / lateral_std;
     residual[2] = dv * T(1.0 / speed_std_);
-    residual[3] = T(turn_sqrt_info_(0, 0)) * dphi +
-                  T(turn_sqrt_info_(0, 1)) * domega;
+    residual[3] =
+        T(turn_sqrt_info_(0, 0)) * dphi + T(turn_sqrt_info_(0, 1)) * domega;
     residual[4] = T(turn_sqrt_info_(1, 1)) * domega;
     return true;
   }

@@ -30,7 +30,8 @@ class CvMotionFactor {
     e[3] = xb[3] - xa[3];
     for (int i = 0; i < 4; ++i) {
       residual[i] = T(0.0);
-      for (int j = i; j < 4; ++j) residual[i] += T(sqrt_information_(i, j)) * e[j];
+      for (int j = i; j < 4; ++j)
+        residual[i] += T(sqrt_information_(i, j)) * e[j];
     }
     return true;
   }

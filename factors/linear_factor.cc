@@ -49,7 +49,8 @@ ceres::CostFunction* MakeGaussianPrior(const Eigen::VectorXd& mean,
   blocks[0].jacobian = sqrt_info;
   blocks[0].x0 = mean;
   blocks[0].is_angle = is_angle;
-  return new LinearFactor(std::move(blocks), Eigen::VectorXd::Zero(mean.size()));
+  return new LinearFactor(std::move(blocks),
+                          Eigen::VectorXd::Zero(mean.size()));
 }
 
 ceres::CostFunction* MakeRandomWalkFactor(const Eigen::MatrixXd& q_per_second,

@@ -19,9 +19,9 @@ namespace fgs {
 class LinearFactor : public ceres::CostFunction {
  public:
   struct Block {
-    Eigen::MatrixXd jacobian;       // num_residuals x block size
-    Eigen::VectorXd x0;             // linearisation point
-    std::vector<bool> is_angle;     // empty: no angles in the block
+    Eigen::MatrixXd jacobian;    // num_residuals x block size
+    Eigen::VectorXd x0;          // linearisation point
+    std::vector<bool> is_angle;  // empty: no angles in the block
   };
 
   LinearFactor(std::vector<Block> blocks, Eigen::VectorXd r0);

@@ -31,8 +31,7 @@ class MeasurementFactor {
   using Vector = Eigen::Matrix<double, kDim, 1>;
 
   MeasurementFactor(const Vector& y, const Matrix& sqrt_information,
-                    const SensorContext& context, bool has_bias,
-                    bool has_scale)
+                    const SensorContext& context, bool has_bias, bool has_scale)
       : y_(y),
         sqrt_information_(sqrt_information),
         context_(context),

@@ -15,8 +15,7 @@
 namespace fgs {
 
 struct SensorTypeInfo {
-  using CreateFn = ceres::CostFunction* (*)(StateType state,
-                                            const double* y,
+  using CreateFn = ceres::CostFunction* (*)(StateType state, const double* y,
                                             const Eigen::MatrixXd& sqrt_info,
                                             const SensorContext& context,
                                             bool has_bias, bool has_scale);

@@ -28,9 +28,8 @@ bool IsSymmetricPositiveDefinite(const Eigen::MatrixXd& m) {
 bool SqrtInformation(const Eigen::MatrixXd& cov, Eigen::MatrixXd* sqrt_info) {
   if (!IsSymmetricPositiveDefinite(cov)) return false;
   // L is the upper Cholesky factor of cov^-1:  cov^-1 = L^T L.
-  const Eigen::MatrixXd info =
-      cov.selfadjointView<Eigen::Lower>().llt().solve(
-          Eigen::MatrixXd::Identity(cov.rows(), cov.cols()));
+  const Eigen::MatrixXd info = cov.selfadjointView<Eigen::Lower>().llt().solve(
+      Eigen::MatrixXd::Identity(cov.rows(), cov.cols()));
   Eigen::LLT<Eigen::MatrixXd> llt(0.5 * (info + info.transpose()));
   if (llt.info() != Eigen::Success) return false;
   *sqrt_info = llt.matrixU();

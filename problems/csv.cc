@@ -64,9 +64,8 @@ LineReader::LineReader(const std::string& path)
   if (stat(path.c_str(), &st) == 0 && S_ISDIR(st.st_mode)) {
     status_ = Status::AtLine(path, 0, "cannot read: it is a directory");
   } else if (!in_) {
-    status_ = Status::AtLine(path, 0,
-                             std::string("cannot open the file: ") +
-                                 std::strerror(errno));
+    status_ = Status::AtLine(
+        path, 0, std::string("cannot open the file: ") + std::strerror(errno));
   }
 }
 

@@ -124,8 +124,8 @@ ceres::CostFunction* MakeMeasurementCost(const Setup& setup,
   context.position[0] = s.position[0];
   context.position[1] = s.position[1];
   context.dt = dt;
-  return s.type->create(setup.state, m.y, sqrt_info, context,
-                        s.bias.enabled(), s.scale.enabled());
+  return s.type->create(setup.state, m.y, sqrt_info, context, s.bias.enabled(),
+                        s.scale.enabled());
 }
 
 ceres::CostFunction* MakeMotionCost(const Setup& setup, double dt) {
@@ -256,7 +256,8 @@ Status BuildFactorGraph(const Setup& setup,
   }
 
   // Parameter blocks, in time order.
-  for (int k = 0; k < num_states; ++k) problem.AddParameterBlock(graph->state(k), n);
+  for (int k = 0; k < num_states; ++k)
+    problem.AddParameterBlock(graph->state(k), n);
   for (size_t s = 0; s < setup.sensors.size(); ++s) {
     SensorBlocks& b = graph->sensors[s];
     const SensorSpec& spec = setup.sensors[s];
@@ -315,8 +316,8 @@ Status BuildFactorGraph(const Setup& setup,
     ceres::CostFunction* cost =
         MakeMotionCost(setup, graph->times[k + 1] - graph->times[k]);
     graph->motion_costs.push_back(cost);
-    graph->motion.push_back(
-        problem.AddResidualBlock(cost, nullptr, graph->state(k), graph->state(k + 1)));
+    graph->motion.push_back(problem.AddResidualBlock(
+        cost, nullptr, graph->state(k), graph->state(k + 1)));
   }
 
   // Measurements.

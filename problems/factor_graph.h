@@ -57,7 +57,7 @@ struct SensorBlocks {
 
 // A measurement row in the graph.
 struct MeasurementEntry {
-  int row = 0;          // index into the sorted rows
+  int row = 0;  // index into the sorted rows
   int sensor = 0;
   int state = 0;        // the state at the row's time
   int prev_state = -1;  // two-state types: the state at the interval's start

@@ -80,10 +80,9 @@ bool LogReader::Next(Measurement* m) {
 
 Status SortAndCheckRows(const std::string& path, const Setup& setup,
                         std::vector<Measurement>* rows) {
-  std::stable_sort(rows->begin(), rows->end(),
-                   [](const Measurement& a, const Measurement& b) {
-                     return a.t < b.t;
-                   });
+  std::stable_sort(
+      rows->begin(), rows->end(),
+      [](const Measurement& a, const Measurement& b) { return a.t < b.t; });
   for (size_t i = 0; i < rows->size(); ++i) {
     const Measurement& m = (*rows)[i];
     if (m.t < setup.prior_t) {
@@ -107,12 +106,11 @@ Status SortAndCheckRows(const std::string& path, const Setup& setup,
     // Exact duplicates sit next to each other among rows at equal times.
     for (size_t j = i; j-- > 0 && (*rows)[j].t == m.t;) {
       const Measurement& o = (*rows)[j];
-      if (o.sensor == m.sensor &&
-          std::equal(o.y, o.y + o.dim, m.y)) {
-        return Status::AtLine(
-            path, std::max(o.line, m.line),
-            "duplicate of line " + std::to_string(std::min(o.line, m.line)) +
-                " (same time, sensor and values)");
+      if (o.sensor == m.sensor && std::equal(o.y, o.y + o.dim, m.y)) {
+        return Status::AtLine(path, std::max(o.line, m.line),
+                              "duplicate of line " +
+                                  std::to_string(std::min(o.line, m.line)) +
+                                  " (same time, sensor and values)");
       }
     }
   }
@@ -133,7 +131,8 @@ Status ReadLog(const std::string& path, const Setup& setup,
 Status WriteLog(const std::string& path, const Setup& setup,
                 const std::vector<Measurement>& rows) {
   int max_dim = 1;
-  for (const SensorSpec& s : setup.sensors) max_dim = std::max(max_dim, s.type->dim);
+  for (const SensorSpec& s : setup.sensors)
+    max_dim = std::max(max_dim, s.type->dim);
   std::string out = "t,sensor";
   for (int i = 0; i < max_dim; ++i) out += ",y" + std::to_string(i + 1);
   out += "\n";

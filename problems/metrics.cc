@@ -46,7 +46,10 @@ double ChiSquareQuantile(double p, double k) {
   while (GammaP(0.5 * k, 0.5 * hi) < p) hi *= 2.0;
   for (int i = 0; i < 200; ++i) {
     const double mid = 0.5 * (lo + hi);
-    if (GammaP(0.5 * k, 0.5 * mid) < p) lo = mid; else hi = mid;
+    if (GammaP(0.5 * k, 0.5 * mid) < p)
+      lo = mid;
+    else
+      hi = mid;
   }
   return 0.5 * (lo + hi);
 }
@@ -68,18 +71,20 @@ Status EvaluateEstimates(const StateTable& estimates, const StateTable& truth,
   *ev = Evaluation();
   const int n = estimates.dim;
   if (truth.dim > n) {
-    return Status::AtLine(truth.path, 1, "the truth has more state columns (" +
-                                             std::to_string(truth.dim) +
-                                             ") than the estimates (" +
-                                             std::to_string(n) + ")");
+    return Status::AtLine(
+        truth.path, 1,
+        "the truth has more state columns (" + std::to_string(truth.dim) +
+            ") than the estimates (" + std::to_string(n) + ")");
   }
   const bool ct = n == 5;
   std::vector<int> comps = truth.columns;
   std::sort(comps.begin(), comps.end());
   if (!truth.Has(0) || !truth.Has(1)) {
-    return Status::AtLine(truth.path, 1, "the truth must give x1 and x2 (the position)");
+    return Status::AtLine(truth.path, 1,
+                          "the truth must give x1 and x2 (the position)");
   }
-  ev->has_velocity = ct ? truth.Has(2) && truth.Has(3) : truth.Has(2) && truth.Has(3);
+  ev->has_velocity =
+      ct ? truth.Has(2) && truth.Has(3) : truth.Has(2) && truth.Has(3);
   ev->has_heading = ct && truth.Has(3);
   ev->nees_dof = static_cast<int>(comps.size());
   double sp = 0, sv = 0, sh = 0, snees = 0;
@@ -87,7 +92,8 @@ Status EvaluateEstimates(const StateTable& estimates, const StateTable& truth,
   for (size_t i = 0; i < truth.t.size(); ++i) {
     const double t = truth.t[i];
     while (j < estimates.t.size() && estimates.t[j] < t - 1e-9) ++j;
-    if (j == estimates.t.size() || std::abs(estimates.t[j] - t) > 1e-9) continue;
+    if (j == estimates.t.size() || std::abs(estimates.t[j] - t) > 1e-9)
+      continue;
     const Eigen::VectorXd& xe = estimates.x[j];
     const Eigen::VectorXd& xt = truth.x[i];
     Eigen::VectorXd e = xe - xt;
@@ -107,7 +113,8 @@ Status EvaluateEstimates(const StateTable& estimates, const StateTable& truth,
     if (estimates.has_cov) snees += Nees(e, estimates.P[j], comps);
   }
   if (ev->rows == 0) {
-    return Status::AtLine(truth.path, 0, "no truth row has an estimate at its time");
+    return Status::AtLine(truth.path, 0,
+                          "no truth row has an estimate at its time");
   }
   const double N = ev->rows;
   ev->position_rmse = std::sqrt(sp / N);

@@ -27,8 +27,8 @@ struct Evaluation {
   bool has_velocity = false;
   double velocity_rmse = 0;  // cv: [v1 v2]; ct: v [cos phi, sin phi]
   bool has_heading = false;
-  double heading_rmse = 0;   // ct, wrapped
-  int nees_dof = 0;          // components per row
+  double heading_rmse = 0;  // ct, wrapped
+  int nees_dof = 0;         // components per row
   double nees_mean = 0;
   double nees_low = 0, nees_high = 0;  // 95 % interval of the mean
 };

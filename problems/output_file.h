@@ -11,7 +11,8 @@
 
 namespace fgs {
 
-Status WriteFileAtomically(const std::string& path, const std::string& contents);
+Status WriteFileAtomically(const std::string& path,
+                           const std::string& contents);
 
 // The shortest decimal form that reads back as the same double.
 std::string FormatDouble(double value);

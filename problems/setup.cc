@@ -68,8 +68,7 @@ class Reader {
     }
     char* end = nullptr;
     const double v = std::strtod(text.c_str(), &end);
-    const bool overflow = !text.empty() &&
-                          end == text.c_str() + text.size() &&
+    const bool overflow = !text.empty() && end == text.c_str() + text.size() &&
                           !std::isfinite(v) && word != "nan";
     if (overflow || word == ".inf" || word == "inf" || word == "infinity" ||
         word == ".nan" || word == "nan") {
@@ -158,8 +157,8 @@ class Reader {
     const YAML::Node s = map[std_key];
     *found = false;
     if (c && s) {
-      return Error(s, what + ": give " + cov_key + " or " + std_key +
-                          ", not both");
+      return Error(
+          s, what + ": give " + cov_key + " or " + std_key + ", not both");
     }
     if (c) {
       FGS_RETURN_IF_ERROR(Matrix(c, what + " " + cov_key, dim, cov));
@@ -193,9 +192,11 @@ Status ParseParameter(const Reader& rd, const YAML::Node& node,
                       const std::string& what, int dim, bool allow_walk,
                       ParameterSpec* p) {
   FGS_RETURN_IF_ERROR(rd.Map(node, what));
-  FGS_RETURN_IF_ERROR(rd.KnownKeys(node, what,
-                                   allow_walk ? std::set<std::string>{"model", "value", "cov", "prior_std", "q"}
-                                              : std::set<std::string>{"model", "value", "cov", "prior_std"}));
+  FGS_RETURN_IF_ERROR(rd.KnownKeys(
+      node, what,
+      allow_walk
+          ? std::set<std::string>{"model", "value", "cov", "prior_std", "q"}
+          : std::set<std::string>{"model", "value", "cov", "prior_std"}));
   p->line = Reader::Line(node);
   p->dim = dim;
   const YAML::Node model = node["model"];
@@ -216,7 +217,8 @@ Status ParseParameter(const Reader& rd, const YAML::Node& node,
   }
   p->value = Eigen::VectorXd::Zero(dim);
   if (node["value"]) {
-    FGS_RETURN_IF_ERROR(rd.Vector(node["value"], what + " value", dim, &p->value));
+    FGS_RETURN_IF_ERROR(
+        rd.Vector(node["value"], what + " value", dim, &p->value));
     p->has_value = true;
   }
   FGS_RETURN_IF_ERROR(rd.Covariance(node, what, "cov", "prior_std", dim,
@@ -235,7 +237,8 @@ Status ParseParameter(const Reader& rd, const YAML::Node& node,
     } else {
       Eigen::VectorXd d;
       FGS_RETURN_IF_ERROR(rd.Vector(q, what + " q", dim, &d));
-      if (!(d.minCoeff() > 0.0)) return rd.Error(q, what + " q must be positive");
+      if (!(d.minCoeff() > 0.0))
+        return rd.Error(q, what + " q must be positive");
       p->q = d.asDiagonal();
       FGS_RETURN_IF_ERROR(rd.Spd(q, what + " q", p->q));
     }
@@ -249,10 +252,9 @@ Status ParseSensor(const Reader& rd, const std::string& name,
                    const YAML::Node& node, StateType state, SensorSpec* s) {
   const std::string what = "sensor '" + name + "'";
   FGS_RETURN_IF_ERROR(rd.Map(node, what));
-  FGS_RETURN_IF_ERROR(rd.KnownKeys(
-      node, what,
-      {"type", "R", "std", "position", "bias", "scale", "loss", "gate",
-       "rate"}));
+  FGS_RETURN_IF_ERROR(rd.KnownKeys(node, what,
+                                   {"type", "R", "std", "position", "bias",
+                                    "scale", "loss", "gate", "rate"}));
   s->name = name;
   s->line = Reader::Line(node);
   const YAML::Node type = node["type"];
@@ -287,8 +289,8 @@ Status ParseSensor(const Reader& rd, const std::string& name,
     FGS_RETURN_IF_ERROR(ParseParameter(rd, node["scale"], what + " scale", 1,
                                        /*allow_walk=*/false, &s->scale));
     if (s->scale.enabled() && !s->type->allows_scale) {
-      return rd.Error(node["scale"], what + ": type " + s->type->name +
-                                         " has no scale error");
+      return rd.Error(node["scale"],
+                      what + ": type " + s->type->name + " has no scale error");
     }
   }
   if (node["loss"]) {
@@ -299,8 +301,8 @@ Status ParseSensor(const Reader& rd, const std::string& name,
       return rd.Error(loss, what + " loss: missing key 'type'");
     }
     s->loss.type = loss["type"].Scalar();
-    static const std::set<std::string> kLosses = {
-        "none", "huber", "cauchy", "soft_l1", "arctan", "tukey"};
+    static const std::set<std::string> kLosses = {"none",    "huber",  "cauchy",
+                                                  "soft_l1", "arctan", "tukey"};
     if (kLosses.count(s->loss.type) == 0) {
       return rd.Error(loss["type"],
                       what + " loss: unknown type '" + s->loss.type +
@@ -352,7 +354,8 @@ Status ParseRoot(const Reader& rd, const YAML::Node& root, Setup* setup) {
         rd.KnownKeys(motion, "motion (ct)", {"q_speed", "q_turn_rate"}));
     for (const char* key : {"q_speed", "q_turn_rate"}) {
       if (!motion[key]) {
-        return rd.Error(motion, std::string("motion: missing key '") + key + "'");
+        return rd.Error(motion,
+                        std::string("motion: missing key '") + key + "'");
       }
     }
     FGS_RETURN_IF_ERROR(
@@ -364,14 +367,18 @@ Status ParseRoot(const Reader& rd, const YAML::Node& root, Setup* setup) {
   const YAML::Node prior = root["prior"];
   if (!prior) return rd.Error(root, "missing key 'prior'");
   FGS_RETURN_IF_ERROR(rd.Map(prior, "prior"));
-  FGS_RETURN_IF_ERROR(rd.KnownKeys(prior, "prior", {"t", "mean", "cov", "std"}));
+  FGS_RETURN_IF_ERROR(
+      rd.KnownKeys(prior, "prior", {"t", "mean", "cov", "std"}));
   setup->prior_t = 0.0;
-  if (prior["t"]) FGS_RETURN_IF_ERROR(rd.Number(prior["t"], "prior t", &setup->prior_t));
+  if (prior["t"])
+    FGS_RETURN_IF_ERROR(rd.Number(prior["t"], "prior t", &setup->prior_t));
   if (std::abs(setup->prior_t) > 1e11) {  // as for log times (log.cc)
-    return rd.Error(prior["t"], "prior t is beyond +-1e11 s (times are in seconds)");
+    return rd.Error(prior["t"],
+                    "prior t is beyond +-1e11 s (times are in seconds)");
   }
   if (!prior["mean"]) return rd.Error(prior, "prior: missing key 'mean'");
-  FGS_RETURN_IF_ERROR(rd.Vector(prior["mean"], "prior mean", n, &setup->prior_mean));
+  FGS_RETURN_IF_ERROR(
+      rd.Vector(prior["mean"], "prior mean", n, &setup->prior_mean));
   bool found = false;
   FGS_RETURN_IF_ERROR(rd.Covariance(prior, "prior", "cov", "std", n,
                                     &setup->prior_cov, &found));
@@ -385,8 +392,9 @@ Status ParseRoot(const Reader& rd, const YAML::Node& root, Setup* setup) {
   for (const auto& kv : sensors) {
     const std::string name = kv.first.Scalar();
     if (name.empty() || name.find_first_of(", \t\"") != std::string::npos ||
-        std::any_of(name.begin(), name.end(),
-                    [](char c) { return static_cast<unsigned char>(c) < 0x20; })) {
+        std::any_of(name.begin(), name.end(), [](char c) {
+          return static_cast<unsigned char>(c) < 0x20;
+        })) {
       return rd.Error(kv.first, "sensor name '" + name +
                                     "' must be non-empty, without commas, "
                                     "quotes, spaces or control characters");
@@ -467,7 +475,8 @@ Status ParseSetup(const std::string& yaml_text, const std::string& path,
   } catch (const YAML::Exception& e) {
     return Status::AtLine(path, e.mark.line + 1, "invalid YAML: " + e.msg);
   }
-  if (!root || root.IsNull()) return Status::AtLine(path, 0, "the setup is empty");
+  if (!root || root.IsNull())
+    return Status::AtLine(path, 0, "the setup is empty");
   try {
     return ParseRoot(rd, root, setup);
   } catch (const YAML::Exception& e) {
@@ -482,8 +491,9 @@ Status LoadSetup(const std::string& path, Setup* setup) {
   }
   std::ifstream in(path, std::ios::binary);
   if (!in) {
-    return Status::AtLine(path, 0, std::string("cannot open the setup file: ") +
-                                       std::strerror(errno));
+    return Status::AtLine(
+        path, 0,
+        std::string("cannot open the setup file: ") + std::strerror(errno));
   }
   // Read at most 16 MiB (a setup is a few kB; /dev/zero is not a setup).
   constexpr size_t kMaxSize = 16 << 20;

@@ -74,8 +74,10 @@ Status Simulate(const Setup& setup, double duration, uint64_t seed,
   for (int s = 0; s < num_sensors; ++s) {
     const double rate = setup.sensors[s].rate;
     const double count = std::floor(duration * rate + 1e-9);
-    if (count > 5e7) return Status::Error("too many rows: lower the rate or duration");
-    for (int i = 1; i <= static_cast<int>(count); ++i) events.push_back({t0 + i / rate, s});
+    if (count > 5e7)
+      return Status::Error("too many rows: lower the rate or duration");
+    for (int i = 1; i <= static_cast<int>(count); ++i)
+      events.push_back({t0 + i / rate, s});
   }
   std::sort(events.begin(), events.end());
 
@@ -85,12 +87,12 @@ Status Simulate(const Setup& setup, double duration, uint64_t seed,
   for (int s = 0; s < num_sensors; ++s) {
     const SensorSpec& spec = setup.sensors[s];
     if (spec.bias.enabled()) {
-      bias[s] = spec.bias.has_value ? spec.bias.value
+      bias[s] = spec.bias.has_value   ? spec.bias.value
                 : spec.bias.has_prior ? g.Draw(spec.bias.prior_cov)
                                       : Eigen::VectorXd::Zero(spec.type->dim);
     }
     if (spec.scale.enabled()) {
-      scale[s] = spec.scale.has_value ? spec.scale.value[0]
+      scale[s] = spec.scale.has_value   ? spec.scale.value[0]
                  : spec.scale.has_prior ? g.Draw(spec.scale.prior_cov)[0]
                                         : 0.0;
     }
@@ -150,8 +152,10 @@ Status Simulate(const Setup& setup, double duration, uint64_t seed,
     last_t[s] = t;
   }
   for (int s = 0; s < num_sensors; ++s) {
-    if (setup.sensors[s].bias.enabled()) sim->biases[setup.sensors[s].name] = bias[s];
-    if (setup.sensors[s].scale.enabled()) sim->scales[setup.sensors[s].name] = scale[s];
+    if (setup.sensors[s].bias.enabled())
+      sim->biases[setup.sensors[s].name] = bias[s];
+    if (setup.sensors[s].scale.enabled())
+      sim->scales[setup.sensors[s].name] = scale[s];
   }
   return Status::Ok();
 }

@@ -13,7 +13,9 @@ class [[nodiscard]] Status {
  public:
   Status() = default;
   static Status Ok() { return Status(); }
-  static Status Error(std::string message) { return Status(std::move(message)); }
+  static Status Error(std::string message) {
+    return Status(std::move(message));
+  }
   // "file:line: message", or "file: message" when line <= 0.
   static Status AtLine(const std::string& file, int line,
                        const std::string& message) {
@@ -31,9 +33,9 @@ class [[nodiscard]] Status {
   std::string message_;
 };
 
-#define FGS_RETURN_IF_ERROR(expr)        \
-  do {                                   \
-    ::fgs::Status fgs_status_ = (expr);  \
+#define FGS_RETURN_IF_ERROR(expr)              \
+  do {                                         \
+    ::fgs::Status fgs_status_ = (expr);        \
     if (!fgs_status_.ok()) return fgs_status_; \
   } while (0)
 

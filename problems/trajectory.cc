@@ -90,14 +90,16 @@ Status ReadStateTable(const std::string& path, int state_dim,
     }
     if (header[i][0] != 'P') {
       return lines.Error("unknown column '" + header[i] +
-                         "' (expected t, x1..xn, then optionally " +
-                         p_range + ")");
+                         "' (expected t, x1..xn, then optionally " + p_range +
+                         ")");
     }
     const std::vector<std::string> got(header.begin() + i, header.end());
     if (got.size() != static_cast<size_t>(n * (n + 1) / 2) ||
         got != CovarianceColumnNames(n)) {
-      return lines.Error("after the state columns expected the covariance "
-                         "columns " + p_range);
+      return lines.Error(
+          "after the state columns expected the covariance "
+          "columns " +
+          p_range);
     }
     if (static_cast<int>(num_x) != n) {
       return lines.Error("estimates with covariances must give all " +
@@ -122,8 +124,8 @@ Status ReadStateTable(const std::string& path, int state_dim,
       }
     }
     if (!table->t.empty() && !(v[0] > table->t.back())) {
-      return lines.Error("times must increase strictly (" + f[0] +
-                         " follows " + FormatDouble(table->t.back()) + ")");
+      return lines.Error("times must increase strictly (" + f[0] + " follows " +
+                         FormatDouble(table->t.back()) + ")");
     }
     Eigen::VectorXd x =
         Eigen::VectorXd::Constant(n, std::numeric_limits<double>::quiet_NaN());

@@ -194,26 +194,25 @@ Status NameFault(const Status& fault, bool not_finite, const Setup& setup,
     };
     for (const MeasurementEntry& m : g.measurements) {
       if (finite(m.id)) continue;
-      *named = Status::AtLine(log_path, rows[m.row].line,
-                              "the cost of this row (sensor '" +
-                                  g.sensors[m.sensor].name +
-                                  "') is not finite " + where + " (" +
-                                  fault.message() + ")");
+      *named = Status::AtLine(
+          log_path, rows[m.row].line,
+          "the cost of this row (sensor '" + g.sensors[m.sensor].name +
+              "') is not finite " + where + " (" + fault.message() + ")");
       return true;
     }
     if (g.prior != nullptr && !finite(g.prior)) {
       *named = Status::AtLine(log_path, 0,
-                              "the prior's cost is not finite " + where +
-                                  " (" + fault.message() + ")");
+                              "the prior's cost is not finite " + where + " (" +
+                                  fault.message() + ")");
       return true;
     }
     for (size_t k = 0; k < g.motion.size(); ++k) {
       if (finite(g.motion[k])) continue;
       *named = Status::AtLine(
           log_path, 0,
-          "the motion cost from t=" + FormatDouble(g.times[k]) + " to t=" +
-              FormatDouble(g.times[k + 1]) + " is not finite " + where +
-              " (" + fault.message() + ")");
+          "the motion cost from t=" + FormatDouble(g.times[k]) +
+              " to t=" + FormatDouble(g.times[k + 1]) + " is not finite " +
+              where + " (" + fault.message() + ")");
       return true;
     }
     return false;

@@ -10,9 +10,9 @@ namespace {
 
 BlockSymmetricMatrix::Column::iterator FindRow(BlockSymmetricMatrix::Column& c,
                                                int i) {
-  return std::lower_bound(
-      c.begin(), c.end(), i,
-      [](const std::pair<int, Eigen::MatrixXd>& e, int row) { return e.first < row; });
+  return std::lower_bound(c.begin(), c.end(), i,
+                          [](const std::pair<int, Eigen::MatrixXd>& e,
+                             int row) { return e.first < row; });
 }
 
 }  // namespace
@@ -20,7 +20,8 @@ BlockSymmetricMatrix::Column::iterator FindRow(BlockSymmetricMatrix::Column& c,
 BlockSymmetricMatrix::BlockSymmetricMatrix(std::vector<int> block_sizes)
     : sizes_(std::move(block_sizes)), columns_(sizes_.size()) {
   offsets_.resize(sizes_.size() + 1, 0);
-  for (size_t i = 0; i < sizes_.size(); ++i) offsets_[i + 1] = offsets_[i] + sizes_[i];
+  for (size_t i = 0; i < sizes_.size(); ++i)
+    offsets_[i + 1] = offsets_[i] + sizes_[i];
 }
 
 Eigen::MatrixXd& BlockSymmetricMatrix::At(int i, int j) {
@@ -45,7 +46,8 @@ Eigen::MatrixXd BlockSymmetricMatrix::ToDense() const {
   for (int j = 0; j < num_blocks(); ++j) {
     for (const auto& [i, b] : columns_[j]) {
       m.block(offsets_[i], offsets_[j], sizes_[i], sizes_[j]) = b;
-      if (i != j) m.block(offsets_[j], offsets_[i], sizes_[j], sizes_[i]) = b.transpose();
+      if (i != j)
+        m.block(offsets_[j], offsets_[i], sizes_[j], sizes_[i]) = b.transpose();
     }
   }
   return m;
@@ -86,9 +88,11 @@ BlockSymmetricMatrix BlockLdlt::SelectedInverse() const {
       s_col[a] = std::move(acc);
     }
     Eigen::MatrixXd sjj = col.front().second;  // D_j^-1
-    for (size_t b = 1; b < m; ++b) sjj.noalias() -= col[b].second.transpose() * s_col[b];
+    for (size_t b = 1; b < m; ++b)
+      sjj.noalias() -= col[b].second.transpose() * s_col[b];
     sigma.At(j, j) = 0.5 * (sjj + sjj.transpose());
-    for (size_t a = 1; a < m; ++a) sigma.At(col[a].first, j) = std::move(s_col[a]);
+    for (size_t a = 1; a < m; ++a)
+      sigma.At(col[a].first, j) = std::move(s_col[a]);
   }
   return sigma;
 }

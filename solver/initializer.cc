@@ -479,7 +479,8 @@ void InitializeStates(InitialGuess guess, FactorGraph* graph,
         if (b.has_scale) f(b.scale_block(), 1);
       }
     };
-    each_block([&](double* p, int size) { parameters.emplace_back(p, p + size); });
+    each_block(
+        [&](double* p, int size) { parameters.emplace_back(p, p + size); });
     InitializeStates(InitialGuess::kFilter, graph, gated);
     std::copy(states.begin(), states.end(), graph->states.begin());
     size_t i = 0;

@@ -12,8 +12,10 @@ Status RunKalmanRts(const Setup& setup, const std::vector<Measurement>& rows,
   for (const SensorSpec& s : setup.sensors) {
     if (std::string(s.type->name) != "gnss_position" || s.bias.enabled() ||
         s.scale.enabled()) {
-      return Status::Error("the Kalman reference takes only unbiased "
-                           "gnss_position sensors, not '" + s.name + "'");
+      return Status::Error(
+          "the Kalman reference takes only unbiased "
+          "gnss_position sensors, not '" +
+          s.name + "'");
     }
   }
   *result = KalmanResult();
@@ -62,8 +64,9 @@ Status RunKalmanRts(const Setup& setup, const std::vector<Measurement>& rows,
   result->smoothed_x = result->filtered_x;
   result->smoothed_P = result->filtered_P;
   for (size_t k = n - 1; k-- > 0;) {
-    const Eigen::Matrix4d G = result->filtered_P[k] * F_next[k].transpose() *
-                              P_pred[k].llt().solve(Eigen::Matrix4d::Identity());
+    const Eigen::Matrix4d G =
+        result->filtered_P[k] * F_next[k].transpose() *
+        P_pred[k].llt().solve(Eigen::Matrix4d::Identity());
     result->smoothed_x[k] =
         result->filtered_x[k] + G * (result->smoothed_x[k + 1] - x_pred[k]);
     result->smoothed_P[k] =

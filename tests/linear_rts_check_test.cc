@@ -18,7 +18,8 @@ void ExpectTablesMatch(const StateTable& expected, const StateTable& actual,
   for (size_t k = 0; k < expected.t.size(); ++k) {
     ASSERT_NEAR(expected.t[k], actual.t[k], 1e-9);
     for (int i = 0; i < expected.dim; ++i) {
-      EXPECT_NEAR(expected.x[k][i], actual.x[k][i], tol) << "t=" << expected.t[k] << " x" << i + 1;
+      EXPECT_NEAR(expected.x[k][i], actual.x[k][i], tol)
+          << "t=" << expected.t[k] << " x" << i + 1;
       for (int j = 0; j < expected.dim; ++j) {
         EXPECT_NEAR(expected.P[k](i, j), actual.P[k](i, j), tol)
             << "t=" << expected.t[k] << " P" << i + 1 << j + 1;
@@ -31,11 +32,13 @@ TEST(LinearRtsCheck, FgsSmoothReproducesExpectedSmoothed) {
   const std::string dir = testing::SharedDir() + "/checks/linear_rts";
   const std::string out = testing::MakeTempDir() + "/est.csv";
   // Start from the EKF pass, not from a smoother's answer.
-  const auto r = RunProgram("fgs_smooth", "--setup=" + dir + "/setup.yaml --log=" + dir +
-                                              "/log.csv --out=" + out + " --initial_guess=filter");
+  const auto r = RunProgram(
+      "fgs_smooth", "--setup=" + dir + "/setup.yaml --log=" + dir +
+                        "/log.csv --out=" + out + " --initial_guess=filter");
   ASSERT_EQ(r.exit_code, 0) << r.err;
   StateTable expected, actual;
-  ASSERT_TRUE(ReadStateTable(dir + "/expected_smoothed.csv", 4, &expected).ok());
+  ASSERT_TRUE(
+      ReadStateTable(dir + "/expected_smoothed.csv", 4, &expected).ok());
   ASSERT_TRUE(ReadStateTable(out, 4, &actual).ok());
   ExpectTablesMatch(expected, actual, 1e-8);
 }

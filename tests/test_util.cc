@@ -45,11 +45,12 @@ bool FileExists(const std::string& path) {
 RunResult RunProgram(const std::string& program, const std::string& args) {
   const std::string dir = MakeTempDir();
   const std::string out = dir + "/stdout", err = dir + "/stderr";
-  const std::string cmd = BinaryDir() + "/" + program + " " + args + " >" + out +
-                          " 2>" + err + " </dev/null";
+  const std::string cmd = BinaryDir() + "/" + program + " " + args + " >" +
+                          out + " 2>" + err + " </dev/null";
   RunResult r;
   const int status = std::system(cmd.c_str());
-  r.exit_code = WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
+  r.exit_code =
+      WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
   r.out = ReadText(out);
   r.err = ReadText(err);
   std::remove(out.c_str());
