@@ -391,13 +391,17 @@ Status ParseRoot(const Reader& rd, const YAML::Node& root, Setup* setup) {
   }
   for (const auto& kv : sensors) {
     const std::string name = kv.first.Scalar();
-    if (name.empty() || name.find_first_of(", \t\"") != std::string::npos ||
+    // Printable ASCII: a name is matched byte for byte in the logs, and
+    // SetupToYaml must write it back unchanged (yaml-cpp rewrites bytes that
+    // are not valid UTF-8).
+    if (name.empty() || name.find_first_of(",\"") != std::string::npos ||
         std::any_of(name.begin(), name.end(), [](char c) {
-          return static_cast<unsigned char>(c) < 0x20;
+          return static_cast<unsigned char>(c) <= 0x20 ||
+                 static_cast<unsigned char>(c) >= 0x7f;
         })) {
       return rd.Error(kv.first, "sensor name '" + name +
-                                    "' must be non-empty, without commas, "
-                                    "quotes, spaces or control characters");
+                                    "' must be non-empty printable ASCII, "
+                                    "without commas, quotes or spaces");
     }
     if (setup->FindSensor(name) >= 0) {
       return rd.Error(kv.first, "sensor '" + name + "' is defined twice");

@@ -220,6 +220,10 @@ std::vector<BadInput> Cases() {
       SetupCase("SetupDuplicateSensor",
                 s + "  gnss:\n    type: gnss_position\n    std: [1, 1]\n", 11,
                 "defined twice"));
+  // Once a failed round trip through SetupToYaml (found by the fuzzer).
+  c.push_back(SetupCase("SetupSensorNameNotAscii",
+                        ReplaceLine(s, 8, "  gnss\xff\x7f:"), 8,
+                        "must be non-empty printable ASCII"));
   c.push_back(SetupCase("SetupUnknownState", ReplaceLine(s, 1, "state: ca"), 1,
                         "state must be cv or ct"));
   c.push_back(SetupCase("SetupUnknownSensorType",
