@@ -17,6 +17,7 @@ root=$(cd "$(dirname "$0")/.." && pwd)
 build=${FGS_FUZZ_BUILD_DIR:-$root/build-fuzz}
 jobs=${FGS_JOBS:-2}
 
+"$root/scripts/install_deps.sh" --fuzz
 cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=Release -DFGS_FUZZ=ON \
   -DCMAKE_CXX_COMPILER=clang++ -DFGS_BUILD_TESTS=OFF \
   -DFGS_BUILD_BENCHMARKS=OFF >"$build.cmake.log" 2>&1 ||

@@ -1,6 +1,9 @@
 #!/usr/bin/env bash
 # Installs the Debian 12 packages fgs needs to build, test and plot.
 # Safe to run repeatedly: it only calls apt-get when something is missing.
+#
+# usage: scripts/install_deps.sh [--fuzz]
+#   --fuzz  also clang and its libFuzzer runtime (for scripts/fuzz.sh)
 set -euo pipefail
 
 packages=(
@@ -11,6 +14,12 @@ packages=(
   libyaml-cpp-dev
   python3 python3-matplotlib
 )
+case "${1:-}" in
+  "") ;;
+  --fuzz) packages+=(clang libclang-rt-dev) ;;
+  *) echo "install_deps: unknown argument '$1' (usage: install_deps.sh [--fuzz])" >&2
+     exit 2 ;;
+esac
 
 missing=()
 for p in "${packages[@]}"; do

@@ -12,6 +12,7 @@ root=$(cd "$(dirname "$0")/.." && pwd)
 build=${FGS_ASAN_BUILD_DIR:-$root/build-asan}
 jobs=${FGS_JOBS:-$(nproc)}
 
+"$root/scripts/install_deps.sh"
 # -O2 with debug information: fast enough for the suite, with line numbers
 # in the reports.
 cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=RelWithDebInfo \

@@ -1047,6 +1047,10 @@ void SlidingWindow::Impl::Marginalize(const std::vector<Block*>& leaving) {
   auto is_leaving = [&](const Block* b) {
     return std::find(leaving.begin(), leaving.end(), b) != leaving.end();
   };
+  // The leaving blocks are freed below: nothing may point at them after.
+  main.blocks.erase(
+      std::remove_if(main.blocks.begin(), main.blocks.end(), is_leaving),
+      main.blocks.end());
   factors.erase(std::remove_if(factors.begin(), factors.end(),
                                [&](const std::unique_ptr<Factor>& f) {
                                  for (const Block* b : f->blocks) {

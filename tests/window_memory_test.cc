@@ -26,6 +26,11 @@ long ResidentKb() {
 }
 
 TEST(WindowMemory, HundredThousandStepsInConstantMemory) {
+#if defined(__SANITIZE_ADDRESS__)
+  GTEST_SKIP() << "AddressSanitizer holds freed memory in quarantine, so the "
+                  "RSS does not measure the window (LeakSanitizer checks this "
+                  "build for leaks instead)";
+#endif
   fgs::Setup setup;
   const Status s = ParseSetup(
       "state: cv\n"
