@@ -18,7 +18,13 @@ DEFINE_string(
 DEFINE_string(
     initial_guess, "smoother",
     "starting point: smoother (EKF + RTS pass), filter (EKF pass) or prior");
-DEFINE_int32(max_iterations, 500, "solver iterations at most (1 to 10000)");
+DEFINE_string(solver, "auto",
+              "auto (Gauss-Newton in square-root form from the initial guess; "
+              "Ceres only if it does not converge there) or ceres (always "
+              "Ceres's Levenberg-Marquardt first)");
+DEFINE_int32(max_iterations, 500,
+             "solver iterations at most (1 to 10000); with --solver=auto also "
+             "bounds the Gauss-Newton steps tried before Ceres");
 DEFINE_int32(threads, 1, "threads for the solver (1 to 64)");
 DEFINE_bool(
     allow_unconverged, false,
@@ -55,6 +61,14 @@ int main(int argc, char** argv) {
         "--initial_guess must be smoother, filter or prior, not '" +
         FLAGS_initial_guess + "'"));
   }
+  if (FLAGS_solver == "auto") {
+    options.solver = fgs::BatchSolver::kAuto;
+  } else if (FLAGS_solver == "ceres") {
+    options.solver = fgs::BatchSolver::kCeres;
+  } else {
+    return Fail(fgs::Status::Error("--solver must be auto or ceres, not '" +
+                                   FLAGS_solver + "'"));
+  }
   if (FLAGS_max_iterations < 1 || FLAGS_max_iterations > 10000) {
     return Fail(fgs::Status::Error("--max_iterations must be in 1..10000"));
   }
@@ -87,8 +101,9 @@ int main(int argc, char** argv) {
     }
   }
   std::cout << "smoothed " << result.t.size() << " states from " << rows.size()
-            << " rows in " << result.summary.iterations.size() - 1
-            << " iterations ("
+            << " rows in " << result.ceres_iterations
+            << " Ceres iterations and " << result.gauss_newton_passes
+            << " Gauss-Newton passes ("
             << (result.converged ? "converged" : "NOT converged")
             << "), final cost " << result.final_cost << "\n";
   // Gated rows per sensor, with the log lines of the first few.

@@ -2,13 +2,19 @@
 //
 //   BM_SmoothLog         fgs::SmoothLog on cv + gnss_position + range_bearing
 //                        (both at 1 Hz, the same times), every marginal
-//                        covariance: the whole job, as fgs_smooth does it.
+//                        covariance: the whole job, as fgs_smooth does it
+//                        (--solver=auto; counters `iterations`, Ceres's, and
+//                        `passes`, square-root linearisations).
+//   BM_SmoothLogCeres    the same with the Ceres path forced (--solver=ceres).
 //   BM_KalmanRts         fgs::RunKalmanRts on cv + gnss_position (1 Hz).
 //   BM_Phase*            SmoothLog's phases one by one, each on a fresh copy
 //                        of the previous phases' output (only the phase is
-//                        timed): graph build, initial guess (EKF + RTS),
-//                        Ceres solve (counter `iterations`), and linearise +
-//                        block QR + selected inverse.
+//                        timed): graph build, initial guess (EKF + RTS), and
+//                        then either the Gauss-Newton passes from the guess
+//                        with every covariance (the auto path), or Ceres's
+//                        solve (counter `iterations`) and the linearise +
+//                        block QR + selected inverse after it (the Ceres
+//                        path).
 //
 // The argument is the number of states (the prior's and one a second). The
 // measurements are made here, in memory: the truth steps by the exact cv
@@ -146,19 +152,30 @@ void CheckOk(benchmark::State& state, const Status& s) {
   if (!s.ok()) state.SkipWithError(s.message().c_str());
 }
 
-void BM_SmoothLog(benchmark::State& state) {
+void RunSmoothLog(benchmark::State& state, BatchSolver solver) {
   const Problem& p =
       CachedProblem(kRadarSetup, static_cast<int>(state.range(0)));
   SmootherOptions options;
-  double iterations = 0.0;
+  options.solver = solver;
+  double iterations = 0.0, passes = 0.0;
   for (auto _ : state) {
     SmootherResult result;
     CheckOk(state, SmoothLog(p.setup, p.rows, "bench.csv", options, &result));
-    iterations = static_cast<double>(result.summary.iterations.size()) - 1.0;
+    if (!result.converged) state.SkipWithError("not converged");
+    iterations = result.ceres_iterations;
+    passes = result.gauss_newton_passes;
     benchmark::DoNotOptimize(result.P.back().data());
   }
   state.counters["iterations"] = iterations;
+  state.counters["passes"] = passes;
   state.counters["states"] = static_cast<double>(state.range(0));
+}
+
+void BM_SmoothLog(benchmark::State& state) {
+  RunSmoothLog(state, BatchSolver::kAuto);
+}
+void BM_SmoothLogCeres(benchmark::State& state) {
+  RunSmoothLog(state, BatchSolver::kCeres);
 }
 
 void BM_KalmanRts(benchmark::State& state) {
@@ -174,7 +191,7 @@ void BM_KalmanRts(benchmark::State& state) {
 
 // The phases, as SmoothLog runs them. Each iteration rebuilds what the phase
 // needs untimed.
-enum class Phase { kBuild, kInitialGuess, kSolve, kCovariance };
+enum class Phase { kBuild, kInitialGuess, kGaussNewton, kSolve, kCovariance };
 
 void RunPhase(benchmark::State& state, Phase phase) {
   const Problem& p =
@@ -206,6 +223,22 @@ void RunPhase(benchmark::State& state, Phase phase) {
       case Phase::kInitialGuess:
         InitializeStates(options.initial_guess, graph.get());
         break;
+      case Phase::kGaussNewton: {
+        // The auto path: Gauss-Newton passes from the initial guess, with
+        // every covariance (SmoothLog's limits).
+        const std::vector<FactorGraph::Block> blocks = graph->OrderedBlocks();
+        std::vector<Eigen::MatrixXd> covs;
+        double cost = 0.0;
+        bool settled = false;
+        int n = 0;
+        CheckOk(state, PolishAndComputeCovariances(
+                           blocks, graph.get(), &covs, &cost, &settled, &n,
+                           GaussNewtonFromGuessOptions(options)));
+        if (!settled) state.SkipWithError("the passes did not settle");
+        passes = n;
+        benchmark::DoNotOptimize(covs.back().data());
+        break;
+      }
       case Phase::kSolve:
         CheckOk(state, SolveGraph(options, graph.get(), &summary, &converged,
                                   /*hand_over=*/true, &handed_over));
@@ -235,7 +268,8 @@ void RunPhase(benchmark::State& state, Phase phase) {
     state.ResumeTiming();
   }
   if (phase == Phase::kSolve) state.counters["iterations"] = iterations;
-  if (phase == Phase::kCovariance) state.counters["passes"] = passes;
+  if (phase == Phase::kCovariance || phase == Phase::kGaussNewton)
+    state.counters["passes"] = passes;
 }
 
 void BM_PhaseBuildGraph(benchmark::State& state) {
@@ -243,6 +277,9 @@ void BM_PhaseBuildGraph(benchmark::State& state) {
 }
 void BM_PhaseInitialGuess(benchmark::State& state) {
   RunPhase(state, Phase::kInitialGuess);
+}
+void BM_PhaseGaussNewton(benchmark::State& state) {
+  RunPhase(state, Phase::kGaussNewton);
 }
 void BM_PhaseCeresSolve(benchmark::State& state) {
   RunPhase(state, Phase::kSolve);
@@ -262,9 +299,11 @@ void RegisterAll() {
   const int n = NumStates();
   const std::vector<std::pair<const char*, void (*)(benchmark::State&)>> all = {
       {"BM_SmoothLog", BM_SmoothLog},
+      {"BM_SmoothLogCeres", BM_SmoothLogCeres},
       {"BM_KalmanRts", BM_KalmanRts},
       {"BM_PhaseBuildGraph", BM_PhaseBuildGraph},
       {"BM_PhaseInitialGuess", BM_PhaseInitialGuess},
+      {"BM_PhaseGaussNewton", BM_PhaseGaussNewton},
       {"BM_PhaseCeresSolve", BM_PhaseCeresSolve},
       {"BM_PhaseCovariances", BM_PhaseCovariances},
   };
@@ -312,21 +351,39 @@ class RatioReporter : public benchmark::ConsoleReporter {
           "%.1f in CPU time\n",
           args.c_str(), median_.empty() ? "single runs" : "medians",
           batch.real / rts->second.real, batch.cpu / rts->second.cpu);
-      // The phases' share of SmoothLog; the rest is OrderedBlocks, the
-      // result's assembly and the graph's teardown.
-      Times sum;
-      for (const char* phase :
-           {"BM_PhaseBuildGraph/", "BM_PhaseInitialGuess/",
-            "BM_PhaseCeresSolve/", "BM_PhaseCovariances/"}) {
-        const auto it = all.find(phase + args);
-        if (it == all.end()) return;
-        sum.real += it->second.real;
-        sum.cpu += it->second.cpu;
+      const auto ceres = all.find("BM_SmoothLogCeres/" + args);
+      if (ceres != all.end()) {
+        std::printf(
+            "ratio SmoothLog (--solver=ceres) / KalmanRts: %.1f in real time, "
+            "%.1f in CPU time\n",
+            ceres->second.real / rts->second.real,
+            ceres->second.cpu / rts->second.cpu);
       }
-      std::printf(
-          "phases sum to %.0f ms real, %.0f ms CPU; SmoothLog's rest: %.0f ms "
-          "real, %.0f ms CPU\n",
-          sum.real, sum.cpu, batch.real - sum.real, batch.cpu - sum.cpu);
+      // The phases' share of SmoothLog on each path; the rest is
+      // OrderedBlocks, the result's assembly and the graph's teardown.
+      auto rest = [&](const char* name, const Times& whole,
+                      std::vector<const char*> phases) {
+        Times sum;
+        for (const char* phase : phases) {
+          const auto it = all.find(phase + args);
+          if (it == all.end()) return;
+          sum.real += it->second.real;
+          sum.cpu += it->second.cpu;
+        }
+        std::printf(
+            "%s: phases sum to %.0f ms real, %.0f ms CPU; the rest: %.0f ms "
+            "real, %.0f ms CPU\n",
+            name, sum.real, sum.cpu, whole.real - sum.real,
+            whole.cpu - sum.cpu);
+      };
+      rest("SmoothLog (auto)", batch,
+           {"BM_PhaseBuildGraph/", "BM_PhaseInitialGuess/",
+            "BM_PhaseGaussNewton/"});
+      if (ceres != all.end()) {
+        rest("SmoothLog (ceres)", ceres->second,
+             {"BM_PhaseBuildGraph/", "BM_PhaseInitialGuess/",
+              "BM_PhaseCeresSolve/", "BM_PhaseCovariances/"});
+      }
     }
   }
 

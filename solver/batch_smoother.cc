@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <memory>
 #include <unordered_map>
 #include <utility>
@@ -18,8 +19,14 @@
 namespace fgs {
 namespace {
 
-// The most linearisations PolishAndComputeCovariances makes.
-constexpr int kMaxPasses = 4;
+// The Gauss-Newton path from the initial guess (BatchSolver::kAuto): at most
+// this many linearisations, each step at most kAutoStepRatio of the one
+// before, before it leaves the problem to Ceres. From the EKF + RTS guess
+// the data/ scenarios settle in 1 (linear) to 5 (data/turn, whose ct guess
+// starts at 100 times the final cost) linearisations, each step 30 to 100
+// times smaller than the one before; the bench in 2.
+constexpr int kAutoPasses = 6;
+constexpr double kAutoStepRatio = 0.5;
 
 // The hand-over test of SolveGraph, run by Ceres after every iteration.
 class HandOver : public ceres::IterationCallback {
@@ -42,7 +49,8 @@ class HandOver : public ceres::IterationCallback {
 Status PolishAndComputeCovariances(
     const std::vector<FactorGraph::Block>& blocks, FactorGraph* graph,
     std::vector<Eigen::MatrixXd>* covs, double* final_cost, bool* settled,
-    int* passes) {
+    int* passes, const PolishOptions& options, double* initial_cost) {
+  const int max_passes = std::max(1, options.max_passes);
   covs->resize(blocks.size());
   *settled = false;
   if (passes != nullptr) *passes = 1;
@@ -62,17 +70,37 @@ Status PolishAndComputeCovariances(
       o += b.size;
     }
   };
-  // True if |dx_i| <= 1e-6 sigma_i for every component: the point then
-  // moved by a millionth of its uncertainty, which changes the Jacobians and
-  // the covariances by that fraction of their change over one standard
-  // deviation, and the error left is the next step's, smaller still by the
-  // Gauss-Newton contraction (about 200 times on the range-bearing bench).
-  auto negligible = [&](const Eigen::VectorXd& dx,
-                        const Eigen::VectorXd& std_dev) {
-    for (Eigen::Index i = 0; i < dx.size(); ++i) {
-      if (!(std::abs(dx[i]) <= 1e-6 * std_dev[i])) return false;
+  // The standard deviations of the current marginal covariances.
+  auto std_devs = [&](const BlockQr& qr) {
+    Eigen::VectorXd std_dev(qr.dim());
+    for (size_t j = 0; j < blocks.size(); ++j) {
+      std_dev.segment(qr.offset(static_cast<int>(j)), blocks[j].size) =
+          (*covs)[j].diagonal().cwiseMax(0.0).cwiseSqrt();
     }
-    return true;
+    return std_dev;
+  };
+  // max_i |dx_i| / sigma_i (infinite if a component is not finite). A step
+  // is negligible if this is at most 1e-6: the point then moved by a
+  // millionth of its uncertainty, which changes the Jacobians and the
+  // covariances by that fraction of their change over one standard
+  // deviation, and the error left is the next step's, smaller still by the
+  // Gauss-Newton contraction (30 to 200 times on data/ and the bench).
+  constexpr double kNegligible = 1e-6;
+  auto largest = [&](const Eigen::VectorXd& dx,
+                     const Eigen::VectorXd& std_dev) {
+    double worst = 0.0;
+    for (Eigen::Index i = 0; i < dx.size(); ++i) {
+      const double a = std::abs(dx[i]);
+      double ratio = 0.0;
+      if (a <= kNegligible * std_dev[i]) {
+        if (std_dev[i] > 0.0) ratio = a / std_dev[i];
+      } else {
+        ratio = a / std_dev[i];  // a zero sigma gives infinity
+        if (std::isnan(ratio)) ratio = std::numeric_limits<double>::infinity();
+      }
+      worst = std::max(worst, ratio);
+    }
+    return worst;
   };
   // A step is kept if the cost does not rise; ties within rounding count as
   // no worse (near the optimum the exact step may evaluate a hair higher,
@@ -82,24 +110,34 @@ Status PolishAndComputeCovariances(
   };
   auto qr = std::make_unique<BlockQr>(sizes);
   FGS_RETURN_IF_ERROR(linearize(qr.get(), final_cost));
+  if (initial_cost != nullptr) *initial_cost = *final_cost;
   // The covariances of the first factor scale the negligible test in every
   // pass (the later points lie within a small fraction of a standard
-  // deviation of it), and are the answer unless the problem is
-  // re-linearised.
+  // deviation of it; the last step is tested again against the final
+  // covariances), and are the answer unless the problem is re-linearised.
   qr->MarginalCovariances(covs);
-  Eigen::VectorXd std_dev(qr->dim());
-  for (size_t j = 0; j < blocks.size(); ++j) {
-    std_dev.segment(qr->offset(static_cast<int>(j)), blocks[j].size) =
-        (*covs)[j].diagonal().cwiseMax(0.0).cwiseSqrt();
-  }
+  const Eigen::VectorXd std_dev = std_devs(*qr);
   bool covs_are_current = true;
+  Eigen::VectorXd last;  // the last step taken, if it was negligible
+  double previous = std::numeric_limits<double>::infinity();
   for (int pass = 0;; ++pass) {
     const Eigen::VectorXd dx = qr->Step();
     if (!dx.allFinite()) break;
-    *settled = negligible(dx, std_dev);
+    const double step = largest(dx, std_dev);
+    *settled = step <= kNegligible;
+    if (options.progress) {
+      LOG(INFO) << "Gauss-Newton pass " << pass + 1 << ": cost "
+                << FormatDouble(*final_cost) << ", step " << step
+                << " standard deviations at most";
+    }
+    if (!*settled && options.max_step_ratio > 0.0 &&
+        !(step <= options.max_step_ratio * previous)) {
+      break;  // not contracting: not settled, the step is not taken
+    }
+    previous = step;
     if (dx.lpNorm<Eigen::Infinity>() < 1e-14) break;
     add(dx);
-    if (*settled || pass + 1 == kMaxPasses) {
+    if (*settled || pass + 1 == max_passes) {
       // The last step: its cost alone decides whether to keep it (the
       // covariances stay those of the current factor).
       double cost = 0.0;
@@ -109,6 +147,7 @@ Status PolishAndComputeCovariances(
       } else {
         add(-dx);
       }
+      if (*settled) last = dx;
       break;
     }
     // Re-linearise at the new point; its cost decides whether to keep it.
@@ -125,8 +164,22 @@ Status PolishAndComputeCovariances(
     covs_are_current = false;
     if (passes != nullptr) ++*passes;
   }
-  if (!covs_are_current) qr->MarginalCovariances(covs);
+  if (!covs_are_current) {
+    qr->MarginalCovariances(covs);
+    // The negligible test once more, against the covariances handed out.
+    if (*settled && last.size() > 0 &&
+        largest(last, std_devs(*qr)) > kNegligible)
+      *settled = false;
+  }
   return Status::Ok();
+}
+
+PolishOptions GaussNewtonFromGuessOptions(const SmootherOptions& options) {
+  PolishOptions polish;
+  polish.max_passes = std::min(kAutoPasses, options.max_iterations + 1);
+  polish.max_step_ratio = kAutoStepRatio;
+  polish.progress = options.progress;
+  return polish;
 }
 
 Status SolveGraph(const SmootherOptions& options, FactorGraph* graph,
@@ -271,37 +324,99 @@ Status SmoothLog(const Setup& setup, const std::vector<Measurement>& rows,
         s.message().find("not finite") != std::string::npos;
     return NameFault(s, not_finite, setup, rows, log_path, graph);
   };
-  // With covariances, Ceres hands over to the square-root Gauss-Newton
-  // passes once its steps are Gauss-Newton steps (see SolveGraph).
-  bool handed_over = false;
-  FGS_RETURN_IF_ERROR(
-      named(SolveGraph(options, &graph, &result->summary, &result->converged,
-                       options.compute_covariances, &handed_over)));
-  result->final_cost = result->summary.final_cost;
-
   const std::vector<FactorGraph::Block> blocks = graph.OrderedBlocks();
   std::vector<Eigen::MatrixXd> covs(blocks.size());
-  if (options.compute_covariances) {
+  result->used_ceres = false;
+  result->ceres_iterations = 0;
+  result->gauss_newton_passes = 0;
+  bool solved = false;
+  if (options.solver == BatchSolver::kAuto) {
+    // Gauss-Newton in square-root form straight from the initial guess. It
+    // is final if it settles (a negligible step, the cost not raised) within
+    // kAutoPasses linearisations, and within max_iterations steps that were
+    // not negligible; on any fault or if it does not settle, the guess is
+    // put back and Ceres solves from it exactly as with kCeres (the faults
+    // are then reported from there).
+    std::vector<double> guess;
+    for (const auto& b : blocks)
+      guess.insert(guess.end(), b.data, b.data + b.size);
     bool settled = false;
-    FGS_RETURN_IF_ERROR(named(PolishAndComputeCovariances(
-        blocks, &graph, &covs, &result->final_cost, &settled)));
-    if (handed_over && settled) result->converged = true;
-    if (handed_over && !settled) {
-      // The passes did not settle where Ceres handed over: Ceres finishes
-      // by its own criteria (its iterations appended to the first run's),
-      // and the passes run again from its answer.
-      ceres::Solver::Summary first = result->summary;
-      FGS_RETURN_IF_ERROR(named(
-          SolveGraph(options, &graph, &result->summary, &result->converged)));
-      first.iterations.insert(first.iterations.end(),
-                              result->summary.iterations.begin() + 1,
-                              result->summary.iterations.end());
-      result->summary.iterations = std::move(first.iterations);
-      FGS_RETURN_IF_ERROR(named(PolishAndComputeCovariances(
-          blocks, &graph, &covs, &result->final_cost, &settled)));
+    int passes = 0;
+    double initial_cost = 0.0, cost = 0.0;
+    const Status s = PolishAndComputeCovariances(
+        blocks, &graph, &covs, &cost, &settled, &passes,
+        GaussNewtonFromGuessOptions(options), &initial_cost);
+    result->gauss_newton_passes = passes;
+    if (s.ok() && settled && std::isfinite(cost)) {
+      solved = true;
+      result->converged = true;
+      result->final_cost = cost;
+      ceres::Solver::Summary& summary = result->summary;
+      summary = ceres::Solver::Summary();
+      summary.termination_type = ceres::CONVERGENCE;
+      summary.initial_cost = initial_cost;
+      summary.final_cost = cost;
+      summary.message =
+          "Gauss-Newton (square root) from the initial guess settled in " +
+          std::to_string(passes) + " linearisations; Ceres not run";
+      if (options.progress) LOG(INFO) << summary.message;
+    } else {
+      if (options.progress) {
+        LOG(INFO) << "Gauss-Newton (square root) from the initial guess did "
+                     "not settle in "
+                  << passes << " linearisations ("
+                  << (s.ok() ? "steps not negligible" : s.message())
+                  << "); Ceres solves from the initial guess";
+      }
+      size_t o = 0;
+      for (const auto& b : blocks) {
+        std::copy(guess.begin() + o, guess.begin() + o + b.size, b.data);
+        o += b.size;
+      }
     }
-    // A parameter without a prior that only the first state's prior pins is
-    // reported, not estimated (solver/determinacy.h).
+  }
+  if (!solved) {
+    // With covariances, Ceres hands over to the square-root Gauss-Newton
+    // passes once its steps are Gauss-Newton steps (see SolveGraph).
+    result->used_ceres = true;
+    bool handed_over = false;
+    FGS_RETURN_IF_ERROR(
+        named(SolveGraph(options, &graph, &result->summary, &result->converged,
+                         options.compute_covariances, &handed_over)));
+    result->final_cost = result->summary.final_cost;
+    if (options.compute_covariances) {
+      bool settled = false;
+      int passes = 0;
+      PolishOptions polish;
+      polish.progress = options.progress;
+      FGS_RETURN_IF_ERROR(named(PolishAndComputeCovariances(
+          blocks, &graph, &covs, &result->final_cost, &settled, &passes,
+          polish)));
+      result->gauss_newton_passes += passes;
+      if (handed_over && settled) result->converged = true;
+      if (handed_over && !settled) {
+        // The passes did not settle where Ceres handed over: Ceres finishes
+        // by its own criteria (its iterations appended to the first run's),
+        // and the passes run again from its answer.
+        ceres::Solver::Summary first = result->summary;
+        FGS_RETURN_IF_ERROR(named(
+            SolveGraph(options, &graph, &result->summary, &result->converged)));
+        first.iterations.insert(first.iterations.end(),
+                                result->summary.iterations.begin() + 1,
+                                result->summary.iterations.end());
+        result->summary.iterations = std::move(first.iterations);
+        FGS_RETURN_IF_ERROR(named(PolishAndComputeCovariances(
+            blocks, &graph, &covs, &result->final_cost, &settled, &passes,
+            polish)));
+        result->gauss_newton_passes += passes;
+      }
+    }
+    result->ceres_iterations = std::max<int>(
+        0, static_cast<int>(result->summary.iterations.size()) - 1);
+  }
+  // A parameter without a prior that only the first state's prior pins is
+  // reported, not estimated (solver/determinacy.h).
+  if (options.compute_covariances) {
     FGS_RETURN_IF_ERROR(
         named(CheckDeterminedByData(setup, blocks, covs, &graph)));
   }
