@@ -132,6 +132,21 @@ Status Run() {
             << c.unconverged_steps << " steps at the iteration limit); "
             << c.rows_dropped << " rows dropped as older than the window, "
             << c.rows_gated << " gated\n";
+  // Gated rows per sensor, with the log lines of the first few (as
+  // fgs_smooth prints them).
+  const std::vector<WindowGatedRows>& gated = window.gated_per_sensor();
+  for (size_t i = 0; i < gated.size(); ++i) {
+    if (gated[i].count == 0) continue;
+    std::cout << "gated " << gated[i].count << " rows of sensor "
+              << setup.sensors[i].name << " (lines";
+    for (size_t k = 0; k < gated[i].lines.size(); ++k) {
+      std::cout << (k > 0 ? ", " : " ") << gated[i].lines[k];
+    }
+    if (gated[i].count > static_cast<int64_t>(gated[i].lines.size())) {
+      std::cout << " ...";
+    }
+    std::cout << ")\n";
+  }
   const LatencyHistogram& cpu = window.cpu_latency();
   std::cout << "per-step latency: median " << l.Quantile(0.5) * 1e6
             << " us, p99 " << l.Quantile(0.99) * 1e6 << " us, max "

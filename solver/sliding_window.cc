@@ -18,6 +18,7 @@
 #include "glog/logging.h"
 #include "problems/factor_graph.h"
 #include "problems/output_file.h"
+#include "solver/gating.h"
 #include "solver/window_qr.h"
 
 namespace fgs {
@@ -26,6 +27,10 @@ namespace {
 constexpr double kNoTime = -std::numeric_limits<double>::infinity();
 constexpr int kMaxDropWarnings = 100;
 constexpr double kMinTimeStep = 1e-9;  // as problems/log.cc
+// The gate's stand-in covariance for a parameter without a prior that no
+// processed row has informed yet (as the batch filter's,
+// solver/initializer.cc).
+constexpr double kFlatVariance = 1e8;
 
 using Clock = std::chrono::steady_clock;
 
@@ -52,6 +57,10 @@ struct Block {
   std::vector<double> x_ref;  // the origin of dx, fixed for the block's life
   Block* state = nullptr;     // kWalk: the state at its time, while it is live
   int order = -1;             // column block in the current factorisation
+  // Its column block in the factorisation of step qr_step (the gate's
+  // covariances come from the last step's).
+  int qr_index = -1;
+  int64_t qr_step = 0;
   // A factor touching it was added, removed or relinearised since the last
   // factorisation: its elimination must be redone.
   bool dirty = true;
@@ -215,7 +224,8 @@ struct SlidingWindow::Impl {
   void AddMeasurement(const Measurement& m, Block* prev, Block* state,
                       const std::vector<Block*>& parameters);
   void Drop(const Measurement& m, const std::string& why);
-  bool PassesGate(const Measurement& m);
+  bool PassesGate(const Measurement& m, Block* prev);
+  bool Solved(const Block* b) const;
   bool IsAnchor(const Block* state) const;
 
   std::unique_ptr<Block> NewBlock(Block::Kind kind, double t, const double* x,
@@ -275,6 +285,9 @@ struct SlidingWindow::Impl {
   double push_seconds = 0.0;  // since the last Process
   double push_cpu_seconds = 0.0;
   int drop_warnings = 0;
+  WindowGateVerdict last_gate;
+  std::vector<WindowGatedRows> gated_per_sensor;
+  std::vector<double> gate_threshold;  // by sensor; < 0: not computed yet
 
   // Linearisation scratch.
   std::vector<double*> jac_ptrs;
@@ -300,6 +313,8 @@ SlidingWindow::Impl::Impl(const Setup& s, const WindowOptions& o)
             MakeGaussianPrior(setup.prior_mean, setup.prior_cov, state_angles),
             {x0}, setup.prior_t);
   sensors.resize(setup.sensors.size());
+  gated_per_sensor.resize(setup.sensors.size());
+  gate_threshold.assign(setup.sensors.size(), -1.0);
   for (size_t i = 0; i < setup.sensors.size(); ++i) {
     sensors[i].loss.reset(MakeLoss(setup.sensors[i].loss));
     if (setup.sensors[i].type->num_states == 2) sensors[i].anchor = x0;
@@ -523,10 +538,177 @@ void SlidingWindow::Impl::Drop(const Measurement& m, const std::string& why) {
   }
 }
 
-// The hook for chi-square gating (setup key `gate`): a row whose innovation
-// is implausible under the window's prediction is to be rejected here and
-// counted in counters.rows_gated. Not applied yet: every row passes.
-bool SlidingWindow::Impl::PassesGate(const Measurement&) { return true; }
+bool SlidingWindow::Impl::Solved(const Block* b) const {
+  return b != nullptr && counters.steps > 0 && b->qr_step == counters.steps &&
+         b->qr_index >= 0;
+}
+
+// Chi-square gating (setup key `gate`, solver/gating.h): the row against the
+// prediction of the last step. z = [x_a, the row's free blocks but its
+// state], x_a the newest solved state at or before the row's time (the
+// prior's state, with the prior, before the first step); each block of z
+// is
+//   solved in the last step:  its estimate, and the joint covariance of all
+//                             such blocks from that step's factorisation;
+//   otherwise (a constant bias or scale no solved row has touched): its
+//                             value and its prior (kFlatVariance without
+//                             one), independent of the rest;
+// a random-walk bias is its chain's newest solved block at or before the
+// row's time (else its oldest solved one) plus the walk over the gap,
+// q |t - t_w|. The rows pushed since the last step are not in the
+// prediction. Returns true if the row passes (or is not tested: no gate,
+// or an integrated sensor's interval start that the last step did not
+// solve, which only a run that pushes several times per Process has).
+bool SlidingWindow::Impl::PassesGate(const Measurement& m, Block* prev) {
+  last_gate = WindowGateVerdict();
+  const SensorSpec& spec = setup.sensors[m.sensor];
+  if (!(spec.gate > 0.0)) return true;
+  const SensorState& ss = sensors[m.sensor];
+  // x_a.
+  const Block* base = nullptr;
+  if (counters.steps == 0) {
+    base = states.front().get();  // the prior's state
+  } else {
+    for (auto it = states.rbegin(); it != states.rend(); ++it) {
+      if ((*it)->t <= m.t && Solved(it->get())) {
+        base = it->get();
+        break;
+      }
+    }
+  }
+  if (base == nullptr) return true;
+  const bool from_prior = !Solved(base);
+  if (prev != nullptr && prev != base && !Solved(prev)) return true;
+
+  // The parts of z: a block (for identity), its covariance's source and the
+  // value the row is evaluated at.
+  struct Part {
+    const Block* block = nullptr;  // nullptr: a parameter not created yet
+    int qr_index = -1;             // >= 0: from the factorisation
+    Eigen::MatrixXd cov;           // otherwise
+    Eigen::MatrixXd extra;         // added (a random walk's gap)
+    int offset = 0;
+  };
+  std::vector<Part> parts;
+  auto add_state = [&](const Block* b) {
+    Part p;
+    p.block = b;
+    if (from_prior && b == base) {
+      p.cov = setup.prior_cov;
+    } else {
+      p.qr_index = b->qr_index;
+    }
+    parts.push_back(std::move(p));
+  };
+  add_state(base);
+  // The row's blocks as its cost takes them: [prev,] state, bias, scale.
+  std::vector<const double*> blocks;
+  std::vector<bool> is_free;
+  int predicted = 0;
+  if (prev != nullptr) {
+    blocks.push_back(prev->x.data());
+    is_free.push_back(true);
+    add_state(prev);
+    predicted = 1;
+  }
+  blocks.push_back(base->x.data());  // ignored: x_t is predicted
+  is_free.push_back(false);
+  auto add_parameter = [&](const ParameterSpec& p, const Block* b,
+                           const Eigen::MatrixXd* walk_gap) {
+    const bool free = p.estimated();
+    blocks.push_back(b != nullptr ? b->x.data() : p.value.data());
+    is_free.push_back(free);
+    if (!free) return;
+    Part part;
+    part.block = b;
+    if (Solved(b)) {
+      part.qr_index = b->qr_index;
+    } else {
+      part.cov = p.has_prior
+                     ? p.prior_cov
+                     : Eigen::MatrixXd(kFlatVariance *
+                                       Eigen::MatrixXd::Identity(
+                                           p.value.size(), p.value.size()));
+    }
+    if (walk_gap != nullptr) part.extra = *walk_gap;
+    parts.push_back(std::move(part));
+  };
+  if (spec.bias.model == ParameterModel::kConstant) {
+    add_parameter(spec.bias, ss.bias.get(), nullptr);
+  } else if (spec.bias.model == ParameterModel::kRandomWalk) {
+    const Block* w = nullptr;
+    for (const auto& b : ss.walk) {
+      if (!Solved(b.get())) continue;
+      if (w == nullptr || b->t <= m.t) w = b.get();
+      if (b->t > m.t) break;
+    }
+    Eigen::MatrixXd gap;
+    if (w != nullptr) gap = spec.bias.q * std::abs(m.t - w->t);
+    add_parameter(spec.bias, w, w != nullptr ? &gap : nullptr);
+  }
+  if (spec.scale.enabled()) add_parameter(spec.scale, ss.scale.get(), nullptr);
+
+  // P: the solved parts' joint covariance, the others on the diagonal (a
+  // part that repeats a block repeats its covariance).
+  int dz = 0;
+  std::vector<int> solved, solved_index;
+  for (size_t i = 0; i < parts.size(); ++i) {
+    parts[i].offset = dz;
+    dz += parts[i].qr_index >= 0 ? qr.block_size(parts[i].qr_index)
+                                 : static_cast<int>(parts[i].cov.rows());
+    if (parts[i].qr_index >= 0) {
+      solved.push_back(static_cast<int>(i));
+      solved_index.push_back(parts[i].qr_index);
+    }
+  }
+  Eigen::MatrixXd P = Eigen::MatrixXd::Zero(dz, dz);
+  if (!solved.empty()) {
+    const Eigen::MatrixXd joint = qr.JointMarginalCovariance(solved_index);
+    std::vector<int> at(1, 0);
+    for (int q : solved_index) at.push_back(at.back() + qr.block_size(q));
+    for (size_t i = 0; i < solved.size(); ++i) {
+      for (size_t j = 0; j < solved.size(); ++j) {
+        const Part& a = parts[solved[i]];
+        const Part& b = parts[solved[j]];
+        P.block(a.offset, b.offset, at[i + 1] - at[i], at[j + 1] - at[j]) =
+            joint.block(at[i], at[j], at[i + 1] - at[i], at[j + 1] - at[j]);
+      }
+    }
+  }
+  for (size_t i = 0; i < parts.size(); ++i) {
+    const Part& a = parts[i];
+    if (a.qr_index >= 0) continue;
+    const int s = static_cast<int>(a.cov.rows());
+    for (size_t j = 0; j < parts.size(); ++j) {
+      const Part& b = parts[j];
+      if (b.qr_index < 0 &&
+          (i == j || (a.block != nullptr && a.block == b.block))) {
+        P.block(a.offset, b.offset, s, s) = a.cov;
+      }
+    }
+  }
+  for (const Part& a : parts) {
+    if (a.extra.size() == 0) continue;
+    P.block(a.offset, a.offset, a.extra.rows(), a.extra.cols()) += a.extra;
+  }
+
+  const double dt = prev != nullptr ? m.t - prev->t : 0.0;
+  const std::unique_ptr<ceres::CostFunction> row(
+      MakeMeasurementCost(setup, m, dt));
+  std::unique_ptr<ceres::CostFunction> motion;
+  if (m.t > base->t) motion.reset(MakeMotionCost(setup, m.t - base->t));
+  double& threshold = gate_threshold[m.sensor];
+  if (threshold < 0.0)
+    threshold = GateThreshold(spec.gate, row->num_residuals());
+  const GateTest test =
+      TestGateAfterMotion(motion.get(), base->x.data(), n, *row, blocks,
+                          predicted, is_free, P, threshold);
+  last_gate.tested = true;
+  last_gate.nis = test.nis;
+  last_gate.threshold = test.threshold;
+  last_gate.passed = test.passed;
+  return test.passed;
+}
 
 Status SlidingWindow::Impl::Push(const Measurement& m) {
   FGS_RETURN_IF_ERROR(options_status);
@@ -539,6 +721,7 @@ Status SlidingWindow::Impl::Push(const Measurement& m) {
 Status SlidingWindow::Impl::PushRow(const Measurement& m) {
   const Clock::time_point start = Clock::now();
   ++counters.rows_pushed;
+  last_gate = WindowGateVerdict();
   if (m.sensor < 0 || m.sensor >= static_cast<int>(setup.sensors.size()) ||
       m.dim != setup.sensors[m.sensor].type->dim) {
     return Status::AtLine(options.source, m.line,
@@ -557,11 +740,6 @@ Status SlidingWindow::Impl::PushRow(const Measurement& m) {
   if (m.t < oldest) {
     Drop(m, "older than the window's oldest state (t=" + FormatDouble(oldest) +
                 ")");
-    push_seconds += SecondsSince(start);
-    return Status::Ok();
-  }
-  if (!PassesGate(m)) {
-    ++counters.rows_gated;
     push_seconds += SecondsSince(start);
     return Status::Ok();
   }
@@ -638,6 +816,38 @@ Status SlidingWindow::Impl::PushRow(const Measurement& m) {
                 "same time)");
       }
     }
+  }
+
+  if (!PassesGate(m, prev)) {
+    ++counters.rows_gated;
+    WindowGatedRows& g = gated_per_sensor[m.sensor];
+    ++g.count;
+    if (static_cast<int>(g.lines.size()) < WindowGatedRows::kMaxLines) {
+      g.lines.push_back(m.line);
+    }
+    if (spec.type->num_states == 2) {
+      // The sensor's next row measures from this row's time, as in the
+      // batch graph: that interval starts at a state here. The gated row's
+      // own interval carries nothing; a later row whose interval it splits
+      // now measures from here.
+      Block* state = FindOrInsertState(m.t);
+      if (split != nullptr) {
+        const Measurement later = split->row;
+        Block* later_state = split->blocks[1];
+        const std::vector<Block*> later_parameters(split->blocks.begin() + 2,
+                                                   split->blocks.end());
+        RemoveFactor(split);
+        AddMeasurement(later, state, later_state, later_parameters);
+      }
+      if (!ss.has_rows || m.t > ss.last_row_t) {
+        ss.anchor = state;
+        ss.last_row_t = m.t;
+      }
+      ss.has_rows = true;
+      dirty = true;
+    }
+    push_seconds += SecondsSince(start);
+    return Status::Ok();
   }
 
   Block* state = FindOrInsertState(m.t);
@@ -1167,14 +1377,16 @@ Status SlidingWindow::Impl::ProcessStep() {
 
   // The newest state's filtered estimate, and those of states completed
   // since the last report (inserted by out-of-order rows).
+  // (newest is refreshed even when its time was reported before: a second
+  // Process() at the same time has used more rows.)
   Block* last = states.back().get();
+  newest = EstimateOf(*last, qr.MarginalCovariance(last->order));
+  has_newest = true;
   for (auto& s : states) {
     if (s->t <= reported_t) continue;
     WindowEstimate e;
     if (s.get() == last) {
-      e = EstimateOf(*s, qr.MarginalCovariance(s->order));
-      newest = e;
-      has_newest = true;
+      e = newest;
     } else {
       FGS_RETURN_IF_ERROR(FilteredAt(s.get(), &e));
     }
@@ -1191,9 +1403,14 @@ Status SlidingWindow::Impl::ProcessStep() {
   qr_dropped = num_leaving;
   first_main = 0;
   while (states[first_main]->t < window_start) ++first_main;
-  for (Block* b : main.blocks) b->order = -1;
-  main.blocks.clear();
   ++counters.steps;
+  // The gate's covariances come from this step's factorisation.
+  for (Block* b : main.blocks) {
+    b->qr_index = b->order;
+    b->qr_step = counters.steps;
+    b->order = -1;
+  }
+  main.blocks.clear();
   dirty = false;
   latency.Add(push_seconds + SecondsSince(start));
   push_seconds = 0.0;
@@ -1269,6 +1486,12 @@ int SlidingWindow::num_states() const {
 }
 const WindowCounters& SlidingWindow::counters() const {
   return impl_->counters;
+}
+const WindowGateVerdict& SlidingWindow::last_gate() const {
+  return impl_->last_gate;
+}
+const std::vector<WindowGatedRows>& SlidingWindow::gated_per_sensor() const {
+  return impl_->gated_per_sensor;
 }
 const LatencyHistogram& SlidingWindow::latency() const {
   return impl_->latency;

@@ -42,7 +42,9 @@
 // warning and counted. Random-walk bias states leave with the state they sit
 // at (each sensor's newest one stays until the next arrives, since the next
 // random-walk factor needs it); the start state of an integrated sensor's
-// pending interval stays likewise. Memory is bounded by the window.
+// pending interval stays likewise. Memory is bounded by the window. A row
+// of a gated sensor that fails its chi-square gate (see Push) adds nothing
+// and is counted.
 
 #ifndef FGS_SOLVER_SLIDING_WINDOW_H_
 #define FGS_SOLVER_SLIDING_WINDOW_H_
@@ -101,7 +103,7 @@ struct WindowCounters {
   int64_t rows_pushed = 0;       // Push() calls
   int64_t rows_used = 0;         // rows that became factors
   int64_t rows_dropped = 0;      // older than the window: dropped
-  int64_t rows_gated = 0;        // rejected by their sensor's gate (hook)
+  int64_t rows_gated = 0;        // rejected by their sensor's gate
   int64_t steps = 0;             // Process() calls that solved
   int64_t iterations = 0;        // factorisations of the window
   int64_t relinearizations = 0;  // factors relinearised
@@ -110,6 +112,22 @@ struct WindowCounters {
   int64_t eliminations = 0;
   int64_t unconverged_steps = 0;  // stopped at max_iterations
   int64_t states_marginalized = 0;
+};
+
+// The chi-square gate's verdict on one row (setup key `gate: p`; the test
+// is solver/gating.h TestGateAfterMotion, see Push).
+struct WindowGateVerdict {
+  bool tested = false;  // the sensor has a gate and the row reached it
+  double nis = 0.0;     // r^T S^-1 r against the window's prediction
+  double threshold = 0.0;
+  bool passed = true;
+};
+
+// One sensor's gated rows.
+struct WindowGatedRows {
+  int64_t count = 0;
+  std::vector<int> lines;  // the log lines of the first kMaxLines
+  static constexpr int kMaxLines = 10;
 };
 
 class SlidingWindow {
@@ -126,6 +144,18 @@ class SlidingWindow {
   // options.source and the row's line: a time before the prior's, a
   // duplicate of a row in the window, an empty interval for an integrated
   // sensor (as the batch smoother rejects them).
+  //
+  // Gating (a sensor with `gate: p`): the row is tested, on its own, against
+  // the prediction of the last Process(): from the newest state it solved at
+  // or before the row's time (its estimate then, with the joint covariance
+  // of that state, the row's free bias and scale blocks and an integrated
+  // sensor's interval start, from that step's factorisation), through the
+  // motion model to the row's time. Before the first Process() the
+  // prediction is the prior's. Rows pushed since the last Process() are not
+  // in the prediction, so rows at one new time are tested independently. A
+  // gated row is counted and Ok, and adds nothing: no factor, no bias block,
+  // no state, except that an integrated sensor's next interval starts at a
+  // gated row's time (its state is created for that, carrying no row).
   Status Push(const Measurement& row);
 
   // Solves the window with every row pushed so far, then marginalises the
@@ -157,6 +187,11 @@ class SlidingWindow {
   int num_states() const;  // in the window
 
   const WindowCounters& counters() const;
+  // The gate's verdict on the row of the last Push (tested false: its sensor
+  // has no gate, or the row was dropped or rejected before the gate).
+  const WindowGateVerdict& last_gate() const;
+  // The rows each sensor's gate rejected, by sensor (the setup's order).
+  const std::vector<WindowGatedRows>& gated_per_sensor() const;
   // Per step: the Push() calls since the previous Process() and Process(),
   // wall clock; and their thread CPU time, if options.cpu_latency.
   const LatencyHistogram& latency() const;

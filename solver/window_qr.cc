@@ -283,21 +283,38 @@ void WindowQr::Step(Eigen::VectorXd* dx) const {
 }
 
 Eigen::MatrixXd WindowQr::MarginalCovariance(int block) const {
-  const int sj = sizes_[block];
-  const int o = offsets_[block];
+  return JointMarginalCovariance({block});
+}
+
+Eigen::MatrixXd WindowQr::JointMarginalCovariance(
+    const std::vector<int>& blocks) const {
+  if (blocks.empty()) return Eigen::MatrixXd(0, 0);
+  int first = blocks[0];
+  for (int b : blocks) first = std::min(first, b);
+  const int o = offsets_[first];
   const int d = dim() - o;
-  // T (d x sj, column-major) becomes W = R^-T E_j, block by block: R^T is
-  // block lower triangular, so W_l = R_ll^-T (E_l - sum_{i<l} R_il^T W_i).
-  solve_.assign(static_cast<size_t>(d) * sj, 0.0);
+  // Column c of T (d x cols, column-major) becomes column c of
+  // W = R^-T [E_b1 E_b2 ...], block by block: R^T is block lower
+  // triangular, so W_l = R_ll^-T (E_l - sum_{i<l} R_il^T W_i). A column of
+  // block b is zero above b, so its substitution starts at b.
+  std::vector<int> col_block;
+  for (int b : blocks) col_block.insert(col_block.end(), sizes_[b], b);
+  const int cols = static_cast<int>(col_block.size());
+  solve_.assign(static_cast<size_t>(d) * cols, 0.0);
   double* t = solve_.data();
-  for (int c = 0; c < sj; ++c) t[c * d + c] = 1.0;
-  for (int l = block; l < num_blocks(); ++l) {
+  for (int c = 0, k = 0; k < static_cast<int>(blocks.size()); ++k) {
+    for (int i = 0; i < sizes_[blocks[k]]; ++i, ++c) {
+      t[static_cast<size_t>(c) * d + offsets_[blocks[k]] - o + i] = 1.0;
+    }
+  }
+  for (int l = first; l < num_blocks(); ++l) {
     const Group& row = elim_[l].r_row;
     const int sl = sizes_[l];
     const double* a = row.a.data();  // column-major sl x (width + 1)
     const int tl = offsets_[l] - o;
-    for (int c = 0; c < sj; ++c) {
-      double* w = t + c * d + tl;
+    for (int c = 0; c < cols; ++c) {
+      if (col_block[c] > l) continue;
+      double* w = t + static_cast<size_t>(c) * d + tl;
       for (int i = 0; i < sl; ++i) {
         double v = w[i];
         for (int k = 0; k < i; ++k) v -= a[i * sl + k] * w[k];
@@ -309,9 +326,10 @@ Eigen::MatrixXd WindowQr::MarginalCovariance(int block) const {
       const int si = sizes_[bi];
       const int ti = offsets_[bi] - o;
       const double* r = a + static_cast<size_t>(row.col[k]) * sl;
-      for (int c = 0; c < sj; ++c) {
-        const double* w = t + c * d + tl;
-        double* out = t + c * d + ti;
+      for (int c = 0; c < cols; ++c) {
+        if (col_block[c] > l) continue;
+        const double* w = t + static_cast<size_t>(c) * d + tl;
+        double* out = t + static_cast<size_t>(c) * d + ti;
         for (int p = 0; p < si; ++p) {
           double v = 0.0;
           for (int q = 0; q < sl; ++q) v += r[p * sl + q] * w[q];
@@ -320,12 +338,12 @@ Eigen::MatrixXd WindowQr::MarginalCovariance(int block) const {
       }
     }
   }
-  Eigen::MatrixXd sigma(sj, sj);
-  for (int x = 0; x < sj; ++x) {
-    for (int y = x; y < sj; ++y) {
+  Eigen::MatrixXd sigma(cols, cols);
+  for (int x = 0; x < cols; ++x) {
+    for (int y = x; y < cols; ++y) {
       double v = 0.0;
-      const double* tx = t + x * d;
-      const double* ty = t + y * d;
+      const double* tx = t + static_cast<size_t>(x) * d;
+      const double* ty = t + static_cast<size_t>(y) * d;
       for (int i = 0; i < d; ++i) v += tx[i] * ty[i];
       sigma(x, y) = sigma(y, x) = v;
     }

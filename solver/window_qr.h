@@ -25,7 +25,9 @@
 // block j is W^T W with W = R^-T E_j (E_j: the identity's columns of block
 // j), found by forward substitution from block j on: only the blocks after j
 // enter, so the newest state's covariance (near the end of the order) costs
-// O(1) and the oldest one's O(window).
+// O(1) and the oldest one's O(window). The joint covariance of several
+// blocks is the same with the columns of all of them (each column's
+// substitution starting at its block), W^T W over all the columns.
 //
 // Reuse. Eliminating block j reads only the rows whose first block is j and
 // the row groups earlier eliminations carried to it. If the blocks 0..k-1 of
@@ -82,6 +84,10 @@ class WindowQr {
   double PredictedDecrease() const;
   // The marginal covariance of one block.
   Eigen::MatrixXd MarginalCovariance(int block) const;
+  // The joint marginal covariance of several blocks, in the order given (a
+  // block may appear more than once: its rows and columns repeat). Costs
+  // O(dimension after the earliest of them) per column.
+  Eigen::MatrixXd JointMarginalCovariance(const std::vector<int>& blocks) const;
   // The rows [J | r] over *blocks (ascending) that eliminating the first
   // num_marginalized blocks left for the others, compressed to at most as
   // many rows as columns when they came in more than one group (then
