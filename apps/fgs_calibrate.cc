@@ -133,6 +133,23 @@ int main(int argc, char** argv) {
             << result.iterations << " solver iterations ("
             << (result.converged ? "converged" : "NOT converged")
             << "), final cost " << result.final_cost << "\n";
+  // Gated rows per sensor, with the log and line of the first few.
+  for (size_t i = 0; i < result.gated_per_sensor.size(); ++i) {
+    if (result.gated_per_sensor[i] == 0) continue;
+    std::cout << "  gated " << result.gated_per_sensor[i] << " rows of sensor "
+              << setup.sensors[i].name << " (";
+    int listed = 0;
+    for (const auto& g : result.gated) {
+      if (g.sensor != static_cast<int>(i)) continue;
+      if (listed++ == 5) {
+        std::cout << ", ...";
+        break;
+      }
+      std::cout << (listed > 1 ? ", " : "") << logs[g.log].path << ":"
+                << g.line;
+    }
+    std::cout << ")\n";
+  }
   for (const fgs::CalibratedParameter& p : result.parameters) {
     std::cout << "  " << p.name << ":";
     if (p.written) {

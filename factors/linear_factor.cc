@@ -14,7 +14,8 @@ LinearFactor::LinearFactor(std::vector<Block> blocks, Eigen::VectorXd r0)
   for (const Block& b : blocks_) {
     CHECK_EQ(b.jacobian.rows(), r0_.size());
     CHECK_EQ(b.jacobian.cols(), b.x0.size());
-    CHECK(b.is_angle.empty() || b.is_angle.size() == b.x0.size());
+    CHECK(b.is_angle.empty() ||
+          static_cast<Eigen::Index>(b.is_angle.size()) == b.x0.size());
     mutable_parameter_block_sizes()->push_back(static_cast<int>(b.x0.size()));
   }
 }

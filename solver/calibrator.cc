@@ -19,6 +19,7 @@
 #include "problems/truth_constraints.h"
 #include "solver/block_matrix.h"
 #include "solver/block_qr.h"
+#include "solver/gating.h"
 #include "solver/initializer.h"
 #include "solver/linearization.h"
 
@@ -68,10 +69,20 @@ std::string Num(double v) {
   return buf;
 }
 
+// Fast removal of residual blocks, for the rows a gate takes out, only when
+// some sensor has a gate (it costs memory and time to keep).
+ceres::Problem::Options JointProblemOptions(const Setup& setup) {
+  ceres::Problem::Options options = FactorGraphProblemOptions();
+  for (const SensorSpec& s : setup.sensors) {
+    options.enable_fast_removal = options.enable_fast_removal || s.gate > 0.0;
+  }
+  return options;
+}
+
 // One problem over every log.
 struct JointProblem {
   explicit JointProblem(const Setup& setup)
-      : problem(FactorGraphProblemOptions()), shared(setup) {}
+      : problem(JointProblemOptions(setup)), shared(setup) {}
 
   double* Data(const SharedBlock& b) {
     return b.is_scale ? &shared.scale[b.sensor] : shared.bias[b.sensor].data();
@@ -86,6 +97,11 @@ struct JointProblem {
   SharedParameters shared;
   std::vector<std::unique_ptr<FactorGraph>> graphs;
   std::vector<StateConstraints> constraints;
+  // Per log: the rows its filter gated (indices into the graph's
+  // measurements as built) and their rows in the log, taken out of the
+  // problem.
+  std::vector<std::vector<GatedMeasurement>> gated;
+  std::vector<std::vector<int>> gated_rows;
 };
 
 Status BuildJointProblem(const Setup& setup,
@@ -131,8 +147,19 @@ Status BuildJointProblem(const Setup& setup,
     std::copy(p.value.data(), p.value.data() + b.dim, jp->Data(b));
   };
   jp->constraints.resize(logs.size());
+  jp->gated.resize(logs.size());
+  jp->gated_rows.resize(logs.size());
   for (size_t i = 0; i < logs.size(); ++i) {
     FactorGraph& g = *jp->graphs[i];
+    // The gate's verdicts come from the first pass's filter, with the
+    // setup's R, and stay for the later passes: a row is in or out of the
+    // calibration once and for all (the graphs are built alike, so the
+    // indices carry over).
+    if (warm_ok) {
+      jp->gated[i] = warm->gated[i];
+      jp->gated_rows[i] = warm->gated_rows[i];
+      RemoveGatedMeasurements(jp->gated[i], &g);
+    }
     if (warm_ok && warm->graphs[i]->states.size() == g.states.size()) {
       g.states = warm->graphs[i]->states;
       for (size_t s = 0; s < g.sensors.size(); ++s) {
@@ -140,8 +167,14 @@ Status BuildJointProblem(const Setup& setup,
           g.sensors[s].bias_values = warm->graphs[i]->sensors[s].bias_values;
         }
       }
-    } else {
+    } else if (warm_ok) {
       InitializeStates(InitialGuess::kSmoother, &g);
+    } else {
+      InitializeStates(InitialGuess::kSmoother, &g, &jp->gated[i]);
+      for (const GatedMeasurement& m : jp->gated[i]) {
+        jp->gated_rows[i].push_back(g.measurements[m.measurement].row);
+      }
+      RemoveGatedMeasurements(jp->gated[i], &g);
     }
     if (logs[i].has_truth) {
       if (!warm_ok) InitializeFromTruth(logs[i].truth, &g);
@@ -940,6 +973,20 @@ Status Calibrate(const Setup& setup, const std::vector<CalibrationLog>& logs,
   for (const auto& g : jp.graphs) result->num_states += g->num_states();
   for (const CalibrationLog& log : logs)
     result->num_rows += static_cast<int>(log.rows.size());
+  result->gated_per_sensor.assign(setup.sensors.size(), 0);
+  for (size_t i = 0; i < jp.gated.size(); ++i) {
+    for (size_t k = 0; k < jp.gated[i].size(); ++k) {
+      CalibrationResult::GatedRow row;
+      row.log = static_cast<int>(i);
+      row.row = jp.gated_rows[i][k];
+      row.line = logs[i].rows[row.row].line;
+      row.sensor = logs[i].rows[row.row].sensor;
+      row.nis = jp.gated[i][k].nis;
+      row.threshold = jp.gated[i][k].threshold;
+      result->gated.push_back(row);
+      ++result->gated_per_sensor[row.sensor];
+    }
+  }
   for (size_t i = 0; i < shared_blocks.size(); ++i) {
     const SharedBlock& b = shared_blocks[i];
     if (!b.target) continue;

@@ -143,6 +143,19 @@ struct CalibrationResult {
   double final_cost = 0.0;
   int num_states = 0;  // over all logs
   int num_rows = 0;
+  // Rows that failed their sensor's chi-square gate (SensorSpec::gate) in
+  // the first pass's filter of their log, and were left out of the
+  // calibration (and of --estimate_noise's residuals), by log and row.
+  struct GatedRow {
+    int log = 0;     // index into the logs
+    int row = 0;     // index into the log's sorted rows
+    int line = 0;    // line in the log
+    int sensor = 0;  // index into Setup::sensors
+    double nis = 0.0;
+    double threshold = 0.0;
+  };
+  std::vector<GatedRow> gated;
+  std::vector<int> gated_per_sensor;  // by Setup::sensors index
 };
 
 // Calibrates. Fails naming every unobservable parameter unless

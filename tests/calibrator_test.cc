@@ -8,6 +8,7 @@
 
 #include "solver/calibrator.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 #include <map>
@@ -402,6 +403,70 @@ TEST(Calibrator, GnssOffsetWithTruthIsObservableAndRight) {
   EXPECT_NEAR(p.cov(1, 1), 1.0 / 30.0, 1e-9);
   EXPECT_LT(std::abs(p.value[0] - 3.0), 3.0 * std::sqrt(p.cov(0, 0)));
   EXPECT_LT(std::abs(p.value[1] + 2.0), 3.0 * std::sqrt(p.cov(1, 1)));
+}
+
+// A radar fixes the trajectory; the gnss offset is calibrated from one log
+// in which every 20th gnss row is 30 m off in x (a multipath jump).
+TEST(Calibrator, GateKeepsGrossErrorsOutOfTheCalibration) {
+  const fgs::Setup setup = Parse(R"(
+state: cv
+motion: {q: 0.1}
+prior:
+  t: 0.0
+  mean: [40, -30, -2, 3]
+  std: [5, 5, 2, 2]
+sensors:
+  radar:
+    type: range_bearing
+    std: [0.5, 0.01]
+    rate: 2
+  gnss:
+    type: gnss_position
+    std: [1.0, 1.0]
+    bias: {model: constant, prior_std: [10, 10]}
+)");
+  const int gnss = setup.FindSensor("gnss");
+  const fgs::Setup truth_setup = WithTrueValues(setup, {{"gnss", {3.0, -2.0}}});
+  CalibrationLog log = SimulatedLog(truth_setup, 200.0, 31);
+  std::vector<int> corrupted;  // lines
+  int gnss_rows = 0;
+  for (Measurement& m : log.rows) {
+    if (m.sensor != gnss || ++gnss_rows % 20 != 0) continue;
+    m.y[0] += 30.0;
+    corrupted.push_back(m.line);
+  }
+  ASSERT_GE(corrupted.size(), 9u);
+
+  fgs::Setup gated_setup = setup;
+  gated_setup.sensors[gnss].gate = 0.999;
+  CalibrationResult with_gate, without;
+  Status s = Calibrate(gated_setup, {log}, Quiet(), &with_gate);
+  ASSERT_TRUE(s.ok()) << s.message();
+  s = Calibrate(setup, {log}, Quiet(), &without);
+  ASSERT_TRUE(s.ok()) << s.message();
+
+  // Every corrupted row is gated, and of the ~190 clean ones (0.1 % each)
+  // at most a couple; they are reported by log line.
+  EXPECT_TRUE(without.gated.empty());
+  ASSERT_EQ(with_gate.gated_per_sensor[gnss],
+            static_cast<int>(with_gate.gated.size()));
+  int hits = 0;
+  for (const auto& g : with_gate.gated) {
+    EXPECT_EQ(g.sensor, gnss);
+    EXPECT_EQ(g.log, 0);
+    EXPECT_GT(g.nis, g.threshold);
+    hits += std::count(corrupted.begin(), corrupted.end(), g.line) > 0;
+  }
+  EXPECT_EQ(hits, static_cast<int>(corrupted.size()));
+  EXPECT_LE(with_gate.gated.size(), corrupted.size() + 2);
+
+  // With the gate the offset is right within 3 std; without it, 5 % of
+  // 30 m pulls x by about 1.5 m, many std.
+  const CalibratedParameter& g = Find(with_gate, "sensor 'gnss' bias");
+  const CalibratedParameter& u = Find(without, "sensor 'gnss' bias");
+  EXPECT_LT(std::abs(g.value[0] - 3.0), 3.0 * std::sqrt(g.cov(0, 0)));
+  EXPECT_LT(std::abs(g.value[1] + 2.0), 3.0 * std::sqrt(g.cov(1, 1)));
+  EXPECT_GT(std::abs(u.value[0] - 3.0), 5.0 * std::sqrt(u.cov(0, 0)));
 }
 
 TEST(Calibrator, AllowUnobservableLeavesAParameterWithoutPriorUnwritten) {
