@@ -286,6 +286,9 @@ struct SlidingWindow::Impl {
   double push_cpu_seconds = 0.0;
   int drop_warnings = 0;
   WindowGateVerdict last_gate;
+  // qr is the last successful step's factorisation (a failed step may have
+  // left it half made: then rows pass untested).
+  bool qr_for_gate = false;
   std::vector<WindowGatedRows> gated_per_sensor;
   std::vector<double> gate_threshold;  // by sensor; < 0: not computed yet
 
@@ -539,7 +542,7 @@ void SlidingWindow::Impl::Drop(const Measurement& m, const std::string& why) {
 }
 
 bool SlidingWindow::Impl::Solved(const Block* b) const {
-  return b != nullptr && counters.steps > 0 && b->qr_step == counters.steps &&
+  return b != nullptr && qr_for_gate && b->qr_step == counters.steps &&
          b->qr_index >= 0;
 }
 
@@ -576,7 +579,7 @@ bool SlidingWindow::Impl::PassesGate(const Measurement& m, Block* prev) {
       }
     }
   }
-  if (base == nullptr) return true;
+  if (base == nullptr || (counters.steps > 0 && !qr_for_gate)) return true;
   const bool from_prior = !Solved(base);
   if (prev != nullptr && prev != base && !Solved(prev)) return true;
 
@@ -1306,6 +1309,7 @@ Status SlidingWindow::Impl::Process() {
 
 Status SlidingWindow::Impl::ProcessStep() {
   const Clock::time_point start = Clock::now();
+  qr_for_gate = false;
   const int num = static_cast<int>(states.size());
   const double newest_t = states.back()->t;
   // The window after this step: states [new_first, num).
@@ -1410,6 +1414,7 @@ Status SlidingWindow::Impl::ProcessStep() {
     b->qr_step = counters.steps;
     b->order = -1;
   }
+  qr_for_gate = true;
   main.blocks.clear();
   dirty = false;
   latency.Add(push_seconds + SecondsSince(start));

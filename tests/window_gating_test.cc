@@ -406,6 +406,74 @@ TEST(WindowGating, OutOfOrderRowAtAStateIsTestedAgainstItsSmoothedEstimate) {
   EXPECT_GE(tested, 5);
 }
 
+// A row arriving after later states have been solved, between two states,
+// is tested against the prediction from the earlier state's smoothed
+// estimate: an approximation (it ignores what the later states know about
+// the gap). It is loose, not tight: over clean rows the mean NIS is below
+// the exact test's 2, and the rate over the 0.99 gate's threshold at most
+// about 1 %. Rows released L distinct times late: when L >= 3, L - 2 later
+// times have been processed (L <= 2 is the exact, in-order test).
+TEST(WindowGating, OutOfOrderRowsBetweenStatesAreTestedLooselyNotTightly) {
+  const double threshold = GateThreshold(0.99, 2);
+  for (int lateness : {2, 3, 5}) {
+    double sum = 0.0;
+    int rows = 0, over = 0;
+    for (uint64_t seed = 1; seed <= 100; ++seed) {
+      Problem p = MakeLinearProblem(seed, {Bias::kNone, Bias::kConstant}, 60);
+      p.setup = WithGate(p.setup, kNeverFires);
+      // Rows alone at their time (a quarter of them, after the first few)
+      // arrive `lateness` distinct times late.
+      std::mt19937_64 rng(seed);
+      std::vector<Measurement> order;
+      std::vector<bool> late;
+      std::vector<std::pair<int, Measurement>> pending;  // release time index
+      int time_index = 0;
+      for (size_t i = 0; i < p.rows.size(); ++i) {
+        if (i > 0 && p.rows[i].t != p.rows[i - 1].t) ++time_index;
+        for (size_t k = 0; k < pending.size();) {
+          if (pending[k].first > time_index) {
+            ++k;
+            continue;
+          }
+          order.push_back(pending[k].second);
+          late.push_back(true);
+          pending.erase(pending.begin() + k);
+        }
+        const bool alone =
+            (i == 0 || p.rows[i - 1].t != p.rows[i].t) &&
+            (i + 1 == p.rows.size() || p.rows[i + 1].t != p.rows[i].t);
+        if (alone && i > 5 && rng() % 4 == 0) {
+          pending.push_back({time_index + lateness, p.rows[i]});
+          continue;
+        }
+        order.push_back(p.rows[i]);
+        late.push_back(false);
+      }
+      Problem arrival = p;
+      arrival.rows = order;
+      const WindowRun run = RunWindow(arrival, 30, Mode::kPerTime);
+      for (size_t i = 0; i < order.size(); ++i) {
+        if (!late[i]) continue;
+        ASSERT_TRUE(run.verdicts[i].tested);
+        sum += run.verdicts[i].nis;
+        ++rows;
+        if (run.verdicts[i].nis > threshold) ++over;
+      }
+    }
+    const double mean = sum / rows;
+    std::printf(
+        "%d distinct times late: %d rows, mean NIS %.3f, %.2f %% over "
+        "the 0.99 threshold\n",
+        lateness, rows, mean, 100.0 * over / rows);
+    // The mean of `rows` chi2(2) draws has standard deviation 2/sqrt(rows)
+    // (about 0.1 here).
+    EXPECT_LE(mean, 2.0 + 3.0 * 2.0 / std::sqrt(rows)) << lateness;
+    EXPECT_GE(mean, 1.0) << lateness;
+    EXPECT_LE(over, 0.01 * rows + 4.0 * std::sqrt(0.01 * rows) + 1.0)
+        << lateness;
+  }
+}
+
 // --- A gate that does not fire changes nothing; a gated row leaves no trace --
 
 void ExpectIdentical(const std::vector<WindowEstimate>& a,
