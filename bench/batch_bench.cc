@@ -26,7 +26,8 @@
 //   build-perf/batch_bench --benchmark_repetitions=5
 //
 // FGS_BENCH_STATES=N sets another number of states (e.g. for callgrind);
-// FGS_BENCH_CERES_REPORT=1 prints Ceres's full report of each solve.
+// FGS_BENCH_CERES_REPORT=1 prints Ceres's full report of each solve;
+// FGS_BENCH_PROGRESS=1 logs SmoothLog's passes and iterations (glog, stderr).
 
 #include <unistd.h>
 
@@ -157,6 +158,7 @@ void RunSmoothLog(benchmark::State& state, BatchSolver solver) {
       CachedProblem(kRadarSetup, static_cast<int>(state.range(0)));
   SmootherOptions options;
   options.solver = solver;
+  options.progress = std::getenv("FGS_BENCH_PROGRESS") != nullptr;
   double iterations = 0.0, passes = 0.0;
   for (auto _ : state) {
     SmootherResult result;

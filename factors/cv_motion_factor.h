@@ -14,6 +14,7 @@
 
 #include "Eigen/Core"
 #include "ceres/autodiff_cost_function.h"
+#include "ceres/sized_cost_function.h"
 
 namespace fgs {
 
@@ -36,10 +37,17 @@ class CvMotionFactor {
     return true;
   }
 
-  static ceres::CostFunction* Create(double dt, double q) {
+  // The cost with analytic Jacobians (CvMotionCost, below).
+  static ceres::CostFunction* Create(double dt, double q);
+  // The same cost by automatic differentiation of operator().
+  static ceres::CostFunction* CreateAutoDiff(double dt, double q) {
     return new ceres::AutoDiffCostFunction<CvMotionFactor, 4, 4, 4>(
         new CvMotionFactor(dt, q));
   }
+
+  double dt() const { return dt_; }
+  // L, upper triangular, L^T L = Q^-1.
+  const Eigen::Matrix4d& sqrt_information() const { return sqrt_information_; }
 
   // The discrete transition and process noise, for filters and simulation.
   static Eigen::Matrix4d Transition(double dt);
@@ -49,6 +57,56 @@ class CvMotionFactor {
   double dt_;
   Eigen::Matrix4d sqrt_information_;
 };
+
+// The cv motion cost with its Jacobians in closed form (see above).
+class CvMotionCost final : public ceres::SizedCostFunction<4, 4, 4> {
+ public:
+  CvMotionCost(double dt, double q) {
+    const CvMotionFactor factor(dt, q);
+    dt_ = factor.dt();
+    for (int i = 0; i < 4; ++i) {
+      for (int j = 0; j < 4; ++j)
+        l_[4 * i + j] = factor.sqrt_information()(i, j);
+    }
+  }
+
+  bool Evaluate(double const* const* parameters, double* residual,
+                double** jacobians) const override {
+    const double* xa = parameters[0];
+    const double* xb = parameters[1];
+    const double e[4] = {xb[0] - xa[0] - dt_ * xa[2],
+                         xb[1] - xa[1] - dt_ * xa[3], xb[2] - xa[2],
+                         xb[3] - xa[3]};
+    for (int i = 0; i < 4; ++i) {
+      double r = 0.0;
+      for (int j = i; j < 4; ++j) r += l_[4 * i + j] * e[j];
+      residual[i] = r;
+    }
+    if (jacobians == nullptr) return true;
+    if (jacobians[0] != nullptr) {  // -L F, row-major
+      double* ja = jacobians[0];
+      for (int i = 0; i < 4; ++i) {
+        const double* l = &l_[4 * i];
+        ja[4 * i + 0] = -l[0];
+        ja[4 * i + 1] = -l[1];
+        ja[4 * i + 2] = -(l[2] + dt_ * l[0]);
+        ja[4 * i + 3] = -(l[3] + dt_ * l[1]);
+      }
+    }
+    if (jacobians[1] != nullptr) {  // L, row-major
+      for (int k = 0; k < 16; ++k) jacobians[1][k] = l_[k];
+    }
+    return true;
+  }
+
+ private:
+  double dt_ = 0.0;
+  double l_[16];  // L, row-major
+};
+
+inline ceres::CostFunction* CvMotionFactor::Create(double dt, double q) {
+  return new CvMotionCost(dt, q);
+}
 
 }  // namespace fgs
 

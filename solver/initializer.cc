@@ -1,6 +1,7 @@
 #include "solver/initializer.h"
 
 #include <algorithm>
+#include <cmath>
 #include <unordered_map>
 #include <vector>
 
@@ -32,6 +33,44 @@ bool EvaluateCost(const ceres::CostFunction& cost, double const* const* blocks,
     }
   }
   return true;
+}
+
+// S = L L^T in place, S symmetric positive definite, m x m column-major (the
+// lower triangle is read and overwritten with L). False if a pivot is not
+// positive (or not finite). Plain loops: S is small (the rows at one time)
+// and this runs at every state.
+bool CholeskyInPlace(int m, double* s) {
+  for (int j = 0; j < m; ++j) {
+    double d = s[j + j * m];
+    for (int k = 0; k < j; ++k) d -= s[j + k * m] * s[j + k * m];
+    if (!(d > 0.0) || !std::isfinite(d)) return false;
+    d = std::sqrt(d);
+    s[j + j * m] = d;
+    for (int i = j + 1; i < m; ++i) {
+      double v = s[i + j * m];
+      for (int k = 0; k < j; ++k) v -= s[i + k * m] * s[j + k * m];
+      s[i + j * m] = v / d;
+    }
+  }
+  return true;
+}
+
+// B = (L L^T)^-1 B in place, L from CholeskyInPlace (m x m), B m x c
+// column-major with leading dimension m.
+void CholeskySolveInPlace(int m, const double* l, int c, double* b) {
+  for (int col = 0; col < c; ++col) {
+    double* x = b + static_cast<size_t>(col) * m;
+    for (int i = 0; i < m; ++i) {  // L y = b
+      double v = x[i];
+      for (int k = 0; k < i; ++k) v -= l[i + k * m] * x[k];
+      x[i] = v / l[i + i * m];
+    }
+    for (int i = m - 1; i >= 0; --i) {  // L^T x = y
+      double v = x[i];
+      for (int k = i + 1; k < m; ++k) v -= l[k + i * m] * x[k];
+      x[i] = v / l[i + i * m];
+    }
+  }
 }
 
 // The covariance (L^T L)^-1 of a whitened linear cost's block.
@@ -230,11 +269,13 @@ void Initialize(InitialGuess guess, Augmentation* aug, FactorGraph* graph,
     rows += m.cost->num_residuals();
     max_rows = std::max(max_rows, static_cast<int>(rows));
   }
-  Eigen::VectorXd rr(max_rows);
+  Eigen::VectorXd rr(max_rows), innovation_buffer(max_rows);
   Eigen::Matrix<double, Eigen::Dynamic, D> J(max_rows, d);
   std::vector<RowMajorJ> je;
-  Eigen::MatrixXd S, Kt;
-  Eigen::LDLT<Eigen::MatrixXd> s_ldlt;
+  // The update's S = J P J^T + I (rows x rows) and K^T = S^-1 J P (rows x d),
+  // column-major with leading dimension rows, in buffers made once.
+  std::vector<double> s_buffer(static_cast<size_t>(max_rows) * max_rows),
+      kt_buffer(static_cast<size_t>(max_rows) * d);
   std::vector<double*> jacobians;
   const Mat identity = Mat::Identity(d, d);
 
@@ -257,7 +298,11 @@ void Initialize(InitialGuess guess, Augmentation* aug, FactorGraph* graph,
           problem.IsParameterBlockConstant(m.blocks[i])) {
         continue;
       }
-      je[i].resize(me, problem.ParameterBlockSize(m.blocks[i]));
+      // The states (the first wrt + 1 blocks) are n wide; Problem's lookup
+      // of a block's size is a search of its block map.
+      je[i].resize(me, i <= static_cast<size_t>(wrt)
+                           ? n
+                           : problem.ParameterBlockSize(m.blocks[i]));
       jacobians[i] = je[i].data();
     }
     if (!EvaluateCost(*m.cost, eval_blocks.data(), rr.data() + at,
@@ -376,13 +421,19 @@ void Initialize(InitialGuess guess, Augmentation* aug, FactorGraph* graph,
         const auto Jr = J.topRows(rows);
         Vec dz_i = z - z_prior;
         wrap(&dz_i);
-        const Eigen::VectorXd innovation = -rr.head(rows) + Jr * dz_i;
-        // K = P J^T S^-1, S = J P J^T + I; K^T = S^-1 J P.
-        const Eigen::Matrix<double, Eigen::Dynamic, D> JP = Jr * P;
-        S.noalias() = JP * Jr.transpose();
+        auto innovation = innovation_buffer.head(rows);
+        innovation.noalias() = Jr * dz_i;
+        innovation -= rr.head(rows);
+        // K = P J^T S^-1, S = J P J^T + I; K^T = S^-1 J P. S >= I: its
+        // Cholesky factor exists (unless something is not finite).
+        Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, D>> Kt(
+            kt_buffer.data(), rows, d);
+        Kt.noalias() = Jr * P;
+        Eigen::Map<Eigen::MatrixXd> S(s_buffer.data(), rows, rows);
+        S.noalias() = Kt * Jr.transpose();
         S.diagonal().array() += 1.0;
-        s_ldlt.compute(S);
-        Kt = s_ldlt.solve(JP);
+        if (!CholeskyInPlace(rows, S.data())) break;
+        CholeskySolveInPlace(rows, S.data(), d, Kt.data());
         const Vec step = Kt.transpose() * innovation;
         Vec updated = z_prior + step;
         if (!updated.allFinite()) break;

@@ -9,10 +9,13 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <memory>
+#include <random>
 #include <sstream>
 #include <string>
 #include <vector>
 
+#include "factors/cv_motion_factor.h"
 #include "gtest/gtest.h"
 #include "problems/log.h"
 #include "problems/setup.h"
@@ -211,6 +214,42 @@ TEST(FgsSmoothSolver, SummaryNamesThePathAndTheEstimatesAgree) {
       d = std::max(d, std::abs(ea[i][j] - ec[i][j]));
   }
   EXPECT_LT(d, 1e-8);
+}
+
+// The cv motion cost's closed-form Jacobians (what every linearisation of
+// the Gauss-Newton path evaluates) against automatic differentiation of the
+// same residual: equal to rounding, residuals identical.
+TEST(CvMotionCost, AnalyticJacobiansEqualAutomaticDifferentiation) {
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> u(-10.0, 10.0);
+  for (double dt : {1e-3, 0.1, 1.0, 7.5}) {
+    std::unique_ptr<ceres::CostFunction> analytic(
+        CvMotionFactor::Create(dt, 0.3));
+    std::unique_ptr<ceres::CostFunction> automatic(
+        CvMotionFactor::CreateAutoDiff(dt, 0.3));
+    double xa[4], xb[4];
+    for (double& v : xa) v = u(rng);
+    for (double& v : xb) v = u(rng);
+    const double* x[] = {xa, xb};
+    double r1[4], r2[4], ja1[16], jb1[16], ja2[16], jb2[16];
+    double* j1[] = {ja1, jb1};
+    double* j2[] = {ja2, jb2};
+    ASSERT_TRUE(analytic->Evaluate(x, r1, j1));
+    ASSERT_TRUE(automatic->Evaluate(x, r2, j2));
+    for (int i = 0; i < 4; ++i) EXPECT_EQ(r1[i], r2[i]) << "dt=" << dt;
+    for (int k = 0; k < 16; ++k) {
+      EXPECT_NEAR(ja1[k], ja2[k], 1e-12 * (1.0 + std::abs(ja2[k])))
+          << "dt=" << dt << " k=" << k;
+      EXPECT_NEAR(jb1[k], jb2[k], 1e-12 * (1.0 + std::abs(jb2[k])))
+          << "dt=" << dt << " k=" << k;
+    }
+    // Residuals only, and one Jacobian only.
+    double r3[4], ja3[16];
+    ASSERT_TRUE(analytic->Evaluate(x, r3, nullptr));
+    double* j3[] = {ja3, nullptr};
+    ASSERT_TRUE(analytic->Evaluate(x, r3, j3));
+    for (int k = 0; k < 16; ++k) EXPECT_EQ(ja3[k], ja1[k]);
+  }
 }
 
 }  // namespace
