@@ -2,7 +2,7 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
-add_library(fgs_test_util STATIC test_util.cc)
+add_library(fgs_test_util STATIC test_util.cc test_problems.cc)
 target_link_libraries(fgs_test_util PUBLIC fgs_solver GTest::gtest)
 target_compile_definitions(fgs_test_util PUBLIC
   FGS_SHARED_DIR="${FGS_SHARED_DIR}"

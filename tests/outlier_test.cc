@@ -29,6 +29,7 @@
 #include "problems/setup.h"
 #include "problems/simulator.h"
 #include "solver/batch_smoother.h"
+#include "tests/test_problems.h"
 #include "tests/test_util.h"
 
 namespace fgs {
@@ -64,28 +65,6 @@ Setup LoadScenario(const std::string& name) {
   return setup;
 }
 
-// Corrupts kOutlierFraction of the rows (indices returned, sorted).
-std::set<int> Corrupt(const Setup& setup, uint64_t seed,
-                      std::vector<Measurement>* rows) {
-  std::mt19937_64 rng(seed * 104729 + 3);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  std::set<int> corrupted;
-  for (size_t i = 0; i < rows->size(); ++i) {
-    if (u(rng) >= kOutlierFraction) continue;
-    Measurement& m = (*rows)[i];
-    const SensorSpec& spec = setup.sensors[m.sensor];
-    for (int c = 0; c < m.dim; ++c) {
-      const double sign = u(rng) < 0.5 ? -1.0 : 1.0;
-      m.y[c] += sign * kOutlierSigmas * std::sqrt(spec.R(c, c));
-      if (spec.type->is_angle[c]) {
-        m.y[c] = WrapAngle(m.y[c]);
-      }
-    }
-    corrupted.insert(static_cast<int>(i));
-  }
-  return corrupted;
-}
-
 Setup WithVariant(Setup setup, Variant v) {
   for (SensorSpec& s : setup.sensors) {
     if (v == Variant::kHuber) s.loss = {"huber", 1.5};
@@ -116,7 +95,8 @@ std::vector<Totals> RunScenario(const std::string& name, double duration) {
     const Status simulated = Simulate(base, duration, seed, &sim);
     EXPECT_TRUE(simulated.ok()) << simulated.message();
     std::vector<Measurement> corrupted_rows = sim.rows;
-    const std::set<int> corrupted = Corrupt(base, seed, &corrupted_rows);
+    const std::set<int> corrupted = testing::CorruptRows(
+        base, seed, kOutlierFraction, kOutlierSigmas, &corrupted_rows);
     for (size_t v = 0; v < variants.size(); ++v) {
       const Setup setup = WithVariant(base, variants[v]);
       SmootherOptions options;  // as fgs_smooth runs: with covariances

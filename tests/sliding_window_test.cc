@@ -23,6 +23,7 @@
 #include "problems/trajectory.h"
 #include "solver/batch_smoother.h"
 #include "solver/kalman_rts.h"
+#include "tests/test_problems.h"
 #include "tests/test_util.h"
 
 namespace fgs {
@@ -30,65 +31,8 @@ namespace {
 
 // --- Problems ---------------------------------------------------------------
 
-struct Problem {
-  fgs::Setup setup;
-  std::vector<Measurement> rows;  // in arrival order
-};
-
-std::string Matrix2(const Eigen::Matrix2d& m) {
-  return "[[" + FormatDouble(m(0, 0)) + ", " + FormatDouble(m(0, 1)) + "], [" +
-         FormatDouble(m(1, 0)) + ", " + FormatDouble(m(1, 1)) + "]]";
-}
-
-// cv seen by 1 to 3 gnss receivers with correlated R, at irregular times
-// (gaps from 5 ms to 1.5 s), a quarter of the rows at the time of the row
-// before (the same or another receiver).
-Problem MakeLinearProblem(uint64_t seed, int num_sensors, int num_rows) {
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> uniform(0.0, 1.0);
-  std::normal_distribution<double> normal;
-  const double q = 0.2 + uniform(rng);
-  std::ostringstream yaml;
-  yaml << "state: cv\nmotion: {q: " << FormatDouble(q) << "}\n"
-       << "prior:\n  t: 0.5\n  mean: [1, -2, 1, 0.5]\n  std: [2, 2, 1, 1]\n"
-       << "sensors:\n";
-  std::vector<Eigen::Matrix2d> R(num_sensors);
-  for (int s = 0; s < num_sensors; ++s) {
-    Eigen::Matrix2d a;
-    a << 0.3 + uniform(rng), 0.5 * normal(rng), 0.0, 0.3 + uniform(rng);
-    R[s] = a * a.transpose();
-    yaml << "  g" << s << ":\n    type: gnss_position\n    R: " << Matrix2(R[s])
-         << "\n";
-  }
-  Problem p;
-  const Status status = ParseSetup(yaml.str(), "linear.yaml", &p.setup);
-  EXPECT_TRUE(status.ok()) << status.message();
-  Eigen::Vector4d x(1, -2, 1, 0.5);
-  double t = p.setup.prior_t;
-  for (int i = 0; i < num_rows; ++i) {
-    if (i == 0 || uniform(rng) > 0.25) {
-      const double dt = uniform(rng) < 0.1 ? 0.005 + 0.02 * uniform(rng)
-                                           : 0.05 + 1.45 * uniform(rng);
-      const Eigen::Matrix4d Q = CvMotionFactor::ProcessNoise(dt, q);
-      Eigen::Vector4d w;
-      for (int k = 0; k < 4; ++k) w[k] = normal(rng);
-      x = CvMotionFactor::Transition(dt) * x +
-          Eigen::Matrix4d(Q.llt().matrixL()) * w;
-      t += dt;
-    }
-    Measurement m;
-    m.t = t;
-    m.sensor = static_cast<int>(uniform(rng) * num_sensors);
-    m.dim = 2;
-    const Eigen::Vector2d e = Eigen::Matrix2d(R[m.sensor].llt().matrixL()) *
-                              Eigen::Vector2d(normal(rng), normal(rng));
-    m.y[0] = x[0] + e[0];
-    m.y[1] = x[1] + e[1];
-    m.line = i + 2;
-    p.rows.push_back(m);
-  }
-  return p;
-}
+using Problem = testing::LinearProblem;
+using testing::MakeLinearProblem;
 
 Problem LoadScenario(const std::string& name) {
   Problem p;

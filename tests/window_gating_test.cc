@@ -42,6 +42,7 @@
 #include "solver/gating.h"
 #include "solver/kalman_rts.h"
 #include "solver/sliding_window.h"
+#include "tests/test_problems.h"
 #include "tests/test_util.h"
 
 namespace fgs {
@@ -50,81 +51,9 @@ namespace {
 // A gate that, on consistent data, fires with probability 1e-12.
 constexpr double kNeverFires = 1.0 - 1e-12;
 
-struct Problem {
-  Setup setup;
-  std::vector<Measurement> rows;  // in arrival order (here: time order)
-};
-
-enum class Bias { kNone, kConstant, kWalk };
-
-// cv seen by gnss receivers with correlated R, each with no bias, a constant
-// bias or a random-walk bias (all with priors), at irregular times (a
-// quarter of the rows at the time of the row before).
-Problem MakeLinearProblem(uint64_t seed, const std::vector<Bias>& biases,
-                          int num_rows) {
-  std::mt19937_64 rng(seed);
-  std::uniform_real_distribution<double> uniform(0.0, 1.0);
-  std::normal_distribution<double> normal;
-  const double q = 0.2 + uniform(rng);
-  std::ostringstream yaml;
-  yaml << "state: cv\nmotion: {q: " << FormatDouble(q) << "}\n"
-       << "prior:\n  t: 0.5\n  mean: [1, -2, 1, 0.5]\n  std: [2, 2, 1, 1]\n"
-       << "sensors:\n";
-  const int num_sensors = static_cast<int>(biases.size());
-  std::vector<Eigen::Matrix2d> R(num_sensors);
-  std::vector<Eigen::Vector2d> b(num_sensors, Eigen::Vector2d::Zero());
-  for (int s = 0; s < num_sensors; ++s) {
-    Eigen::Matrix2d a;
-    a << 0.3 + uniform(rng), 0.5 * normal(rng), 0.0, 0.3 + uniform(rng);
-    R[s] = a * a.transpose();
-    yaml << "  g" << s << ":\n    type: gnss_position\n    R: [["
-         << FormatDouble(R[s](0, 0)) << ", " << FormatDouble(R[s](0, 1))
-         << "], [" << FormatDouble(R[s](1, 0)) << ", "
-         << FormatDouble(R[s](1, 1)) << "]]\n";
-    if (biases[s] == Bias::kConstant) {
-      yaml << "    bias: {model: constant, prior_std: [1.5, 0.7]}\n";
-      b[s] = Eigen::Vector2d(1.5 * normal(rng), 0.7 * normal(rng));
-    } else if (biases[s] == Bias::kWalk) {
-      yaml << "    bias: {model: random_walk, q: 0.08, prior_std: [0.8, "
-              "1.2]}\n";
-      b[s] = Eigen::Vector2d(0.8 * normal(rng), 1.2 * normal(rng));
-    }
-  }
-  Problem p;
-  const Status status = ParseSetup(yaml.str(), "linear.yaml", &p.setup);
-  EXPECT_TRUE(status.ok()) << status.message();
-  Eigen::Vector4d x(1, -2, 1, 0.5);
-  double t = p.setup.prior_t;
-  for (int i = 0; i < num_rows; ++i) {
-    if (i == 0 || uniform(rng) > 0.25) {
-      const double dt = uniform(rng) < 0.1 ? 0.005 + 0.02 * uniform(rng)
-                                           : 0.05 + 1.45 * uniform(rng);
-      const Eigen::Matrix4d Q = CvMotionFactor::ProcessNoise(dt, q);
-      Eigen::Vector4d w;
-      for (int k = 0; k < 4; ++k) w[k] = normal(rng);
-      x = CvMotionFactor::Transition(dt) * x +
-          Eigen::Matrix4d(Q.llt().matrixL()) * w;
-      for (int s = 0; s < num_sensors; ++s) {
-        if (biases[s] == Bias::kWalk) {
-          b[s] +=
-              std::sqrt(0.08 * dt) * Eigen::Vector2d(normal(rng), normal(rng));
-        }
-      }
-      t += dt;
-    }
-    Measurement m;
-    m.t = t;
-    m.sensor = static_cast<int>(uniform(rng) * num_sensors);
-    m.dim = 2;
-    const Eigen::Vector2d e = Eigen::Matrix2d(R[m.sensor].llt().matrixL()) *
-                              Eigen::Vector2d(normal(rng), normal(rng));
-    m.y[0] = x[0] + b[m.sensor][0] + e[0];
-    m.y[1] = x[1] + b[m.sensor][1] + e[1];
-    m.line = i + 2;
-    p.rows.push_back(m);
-  }
-  return p;
-}
+using Problem = testing::LinearProblem;
+using testing::Bias;
+using testing::MakeLinearProblem;
 
 // The oracle: the textbook Kalman filter on z = [x, b_s for each biased
 // sensor], independent of the factor code (F, Q and H written out):
@@ -612,27 +541,6 @@ TEST(WindowGating, IntegratedSensorsNextIntervalStartsAtTheGatedRow) {
 constexpr double kOutlierFraction = 0.05;
 constexpr double kOutlierSigmas = 20.0;
 
-// As tests/outlier_test.cc: 5 % of the rows moved by +-20 sigma in each
-// component.
-std::set<int> Corrupt(const Setup& setup, uint64_t seed,
-                      std::vector<Measurement>* rows) {
-  std::mt19937_64 rng(seed * 104729 + 3);
-  std::uniform_real_distribution<double> u(0.0, 1.0);
-  std::set<int> corrupted;
-  for (size_t i = 0; i < rows->size(); ++i) {
-    if (u(rng) >= kOutlierFraction) continue;
-    Measurement& m = (*rows)[i];
-    const SensorSpec& spec = setup.sensors[m.sensor];
-    for (int c = 0; c < m.dim; ++c) {
-      const double sign = u(rng) < 0.5 ? -1.0 : 1.0;
-      m.y[c] += sign * kOutlierSigmas * std::sqrt(spec.R(c, c));
-      if (spec.type->is_angle[c]) m.y[c] = WrapAngle(m.y[c]);
-    }
-    corrupted.insert(static_cast<int>(i));
-  }
-  return corrupted;
-}
-
 struct Totals {
   double position_se = 0.0;
   int estimates = 0;
@@ -681,7 +589,8 @@ TEST(WindowGating, GrossErrorsAreGatedAndTheFilteredRmseStaysWithin20Percent) {
     Accumulate(sim, RunWindow(p, 20, Mode::kPerTime), none, &clean);
     Problem g{gated_setup, sim.rows};
     Accumulate(sim, RunWindow(g, 20, Mode::kPerTime), none, &clean_gated);
-    const std::set<int> corrupted = Corrupt(base, seed, &p.rows);
+    const std::set<int> corrupted = testing::CorruptRows(
+        base, seed, kOutlierFraction, kOutlierSigmas, &p.rows);
     g.rows = p.rows;
     Accumulate(sim, RunWindow(p, 20, Mode::kPerTime), corrupted, &plain);
     Accumulate(sim, RunWindow(g, 20, Mode::kPerTime), corrupted, &gated);
