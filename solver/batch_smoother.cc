@@ -109,6 +109,7 @@ Status PolishAndComputeCovariances(
     return cost <= before + 1e-12 * std::max(1.0, before);
   };
   auto qr = std::make_unique<BlockQr>(sizes);
+  std::unique_ptr<BlockQr> spare;
   FGS_RETURN_IF_ERROR(linearize(qr.get(), final_cost));
   if (initial_cost != nullptr) *initial_cost = *final_cost;
   // The covariances of the first factor scale the negligible test in every
@@ -150,17 +151,22 @@ Status PolishAndComputeCovariances(
       if (*settled) last = dx;
       break;
     }
-    // Re-linearise at the new point; its cost decides whether to keep it.
-    auto next = std::make_unique<BlockQr>(sizes);
+    // Re-linearise at the new point (into the spare factor, whose buffers
+    // are reused); its cost decides whether to keep it.
+    if (spare == nullptr) {
+      spare = std::make_unique<BlockQr>(sizes);
+    } else {
+      spare->Clear();
+    }
     double cost = 0.0;
-    FGS_RETURN_IF_ERROR(linearize(next.get(), &cost));
+    FGS_RETURN_IF_ERROR(linearize(spare.get(), &cost));
     if (!no_worse(cost, *final_cost)) {
       add(-dx);  // no better: keep the previous point and its factor
       *settled = false;
       break;
     }
     *final_cost = cost;
-    qr = std::move(next);
+    std::swap(qr, spare);
     covs_are_current = false;
     if (passes != nullptr) ++*passes;
   }

@@ -72,6 +72,20 @@ void BlockQr::Reserve(size_t num_groups, size_t num_doubles) {
   data_.reserve(num_doubles + num_doubles / 2);
 }
 
+void BlockQr::Clear() {
+  groups_.clear();
+  group_blocks_.clear();
+  data_.clear();
+  std::fill(head_.begin(), head_.end(), -1);
+  std::fill(tail_.begin(), tail_.end(), -1);
+  entry_begin_.clear();
+  entries_.clear();
+  r_data_.clear();
+  z_.setZero();
+  column_norm2_.setZero();
+  factorized_ = false;
+}
+
 int BlockQr::NewGroup(const int* blocks, int num_blocks, int rows, int width) {
   Group g;
   g.rows = rows;
@@ -319,7 +333,8 @@ void BlockQr::MarginalCovariances(std::vector<Eigen::MatrixXd>* covs) const {
   const int n = num_blocks();
   // Sigma on R's pattern: the entry of block row j for block i holds
   // Sigma_ji (size_j x size_i, column-major), where R's entry holds R_ji.
-  std::vector<double> sigma(r_data_.size());
+  std::vector<double>& sigma = sigma_;
+  sigma.resize(r_data_.size());
   auto sigma_at = [&](int j, int e) {
     return &sigma[entries_[entry_begin_[j] + e].data_at];
   };

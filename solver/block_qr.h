@@ -43,6 +43,11 @@ class BlockQr {
   // that the buffers are not regrown and copied (an optional hint).
   void Reserve(size_t num_groups, size_t num_doubles);
 
+  // Empties the rows and the factorisation, keeping every buffer's capacity,
+  // for another linearisation over the same blocks (no fresh memory, and so
+  // no page faults, on the second and later passes).
+  void Clear();
+
   // Adds m rows r + sum_k J_k dx_{blocks[k]}; jacobians[k] is m x
   // size(blocks[k]), row-major. Blocks may come in any order.
   void AddRows(const std::vector<int>& blocks,
@@ -112,6 +117,9 @@ class BlockQr {
   // block seen only in a fixed combination with an earlier one) is judged.
   Eigen::VectorXd column_norm2_;
   bool factorized_ = false;
+  // MarginalCovariances' working copy of Sigma on R's pattern, kept for the
+  // next call.
+  mutable std::vector<double> sigma_;
 };
 
 }  // namespace fgs

@@ -4,8 +4,62 @@
 #include <unordered_map>
 
 #include "ceres/cost_function.h"
+#include "ceres/loss_function.h"
 
 namespace fgs {
+namespace {
+
+// One residual block at the problem's current point, evaluated by its cost
+// function directly (Problem::EvaluateResidualBlock's bookkeeping and
+// validity sweeps cost as much as the small costs themselves), with the
+// robust loss applied as Ceres applies it (internal/ceres/corrector.cc):
+// with s = |r|^2 and rho(s),
+//   sqrt(rho') (I - alpha r r^T / s) J,   sqrt(rho') / (1 - alpha) r,
+//   alpha = 1 - sqrt(1 + 2 s rho'' / rho')  (0 if s = 0 or rho'' <= 0),
+// and the cost rho(s) / 2. jacobians[k] (row-major, m x block size) may be
+// null. False if the cost function fails.
+bool EvaluateBlock(const ceres::CostFunction& f,
+                   const ceres::LossFunction* loss, double const* const* params,
+                   const std::vector<int>& sizes, double* r, double** jacobians,
+                   double* cost) {
+  const int m = f.num_residuals();
+  if (!f.Evaluate(params, r, jacobians)) return false;
+  double sq = 0.0;
+  for (int i = 0; i < m; ++i) sq += r[i] * r[i];
+  if (loss == nullptr) {
+    *cost = 0.5 * sq;
+    return true;
+  }
+  double rho[3];
+  loss->Evaluate(sq, rho);
+  *cost = 0.5 * rho[0];
+  const double sqrt_rho1 = std::sqrt(rho[1]);
+  double residual_scaling = sqrt_rho1, alpha_sq_norm = 0.0;
+  if (sq != 0.0 && rho[2] > 0.0) {
+    const double alpha = 1.0 - std::sqrt(1.0 + 2.0 * sq * rho[2] / rho[1]);
+    residual_scaling = sqrt_rho1 / (1.0 - alpha);
+    alpha_sq_norm = alpha / sq;
+  }
+  if (jacobians != nullptr) {
+    for (size_t k = 0; k < sizes.size(); ++k) {
+      double* j = jacobians[k];
+      if (j == nullptr) continue;
+      const int cols = sizes[k];
+      for (int c = 0; c < cols; ++c) {
+        double rj = 0.0;
+        for (int i = 0; i < m; ++i) rj += r[i] * j[i * cols + c];
+        for (int i = 0; i < m; ++i) {
+          j[i * cols + c] =
+              sqrt_rho1 * (j[i * cols + c] - alpha_sq_norm * r[i] * rj);
+        }
+      }
+    }
+  }
+  for (int i = 0; i < m; ++i) r[i] *= residual_scaling;
+  return true;
+}
+
+}  // namespace
 
 std::vector<int> BlockSizes(const std::vector<FactorGraph::Block>& blocks) {
   std::vector<int> sizes;
@@ -25,13 +79,17 @@ std::vector<std::string> BlockLabels(
 Status EvaluateCost(ceres::Problem& problem, double* cost) {
   std::vector<ceres::ResidualBlockId> ids;
   problem.GetResidualBlocks(&ids);
-  Eigen::VectorXd r;
+  std::vector<double> r;
+  std::vector<double*> params;
+  std::vector<int> no_sizes;
   *cost = 0.0;
   for (ceres::ResidualBlockId id : ids) {
-    r.resize(problem.GetCostFunctionForResidualBlock(id)->num_residuals());
+    const ceres::CostFunction* f = problem.GetCostFunctionForResidualBlock(id);
+    problem.GetParameterBlocksForResidualBlock(id, &params);
+    r.resize(f->num_residuals());
     double c = 0.0;
-    if (!problem.EvaluateResidualBlock(id, /*apply_loss_function=*/true, &c,
-                                       r.data(), nullptr) ||
+    if (!EvaluateBlock(*f, problem.GetLossFunctionForResidualBlock(id),
+                       params.data(), no_sizes, r.data(), nullptr, &c) ||
         !std::isfinite(c)) {
       return Status::Error("a residual is not finite");
     }
@@ -66,6 +124,7 @@ Status Linearize(ceres::Problem& problem,
   std::vector<double*> jac_ptr;
   std::vector<int> which;
   std::vector<const double*> used_jac;
+  std::vector<int> jac_sizes;
   std::vector<double> r;
   for (ceres::ResidualBlockId id : ids) {
     problem.GetParameterBlocksForResidualBlock(id, &params);
@@ -88,9 +147,14 @@ Status Linearize(ceres::Problem& problem,
       jac_ptr[p] = jac.data() + size;
       size += static_cast<size_t>(m) * blocks[which[p]].size;
     }
+    jac_sizes.clear();
+    for (size_t p = 0; p < params.size(); ++p) {
+      jac_sizes.push_back(which[p] < 0 ? 0 : blocks[which[p]].size);
+    }
     double c = 0.0;
-    if (!problem.EvaluateResidualBlock(id, /*apply_loss_function=*/true, &c,
-                                       r.data(), jac_ptr.data()) ||
+    if (!EvaluateBlock(*f, problem.GetLossFunctionForResidualBlock(id),
+                       params.data(), jac_sizes, r.data(), jac_ptr.data(),
+                       &c) ||
         !std::isfinite(c) ||
         !Eigen::Map<const Eigen::VectorXd>(r.data(), m).allFinite()) {
       return Status::Error("a residual is not finite");
