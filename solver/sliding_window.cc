@@ -218,6 +218,9 @@ struct SlidingWindow::Impl {
                  const ceres::LossFunction* loss = nullptr,
                  const Measurement* row = nullptr);
   void RemoveFactor(const Factor* f);
+  // An integrated row's factor whose interval a new row at `start` split:
+  // rebuilt to measure from `start`.
+  void RestartInterval(const Factor* split, Block* start);
   Factor* FindFactor(Factor::Kind kind, const Block* a, const Block* b);
   Block* ConstantBlock(int sensor, bool scale);
   Block* WalkBlock(int sensor, double t, Block* state);
@@ -339,6 +342,15 @@ void SlidingWindow::Impl::AddFactor(Factor::Kind kind,
   f->t = t;
   if (row != nullptr) f->row = *row;
   factors.push_back(std::move(f));
+}
+
+void SlidingWindow::Impl::RestartInterval(const Factor* split, Block* start) {
+  const Measurement later = split->row;
+  Block* later_state = split->blocks[1];
+  const std::vector<Block*> later_parameters(split->blocks.begin() + 2,
+                                             split->blocks.end());
+  RemoveFactor(split);
+  AddMeasurement(later, start, later_state, later_parameters);
 }
 
 void SlidingWindow::Impl::RemoveFactor(const Factor* f) {
@@ -834,14 +846,7 @@ Status SlidingWindow::Impl::PushRow(const Measurement& m) {
       // own interval carries nothing; a later row whose interval it splits
       // now measures from here.
       Block* state = FindOrInsertState(m.t);
-      if (split != nullptr) {
-        const Measurement later = split->row;
-        Block* later_state = split->blocks[1];
-        const std::vector<Block*> later_parameters(split->blocks.begin() + 2,
-                                                   split->blocks.end());
-        RemoveFactor(split);
-        AddMeasurement(later, state, later_state, later_parameters);
-      }
+      if (split != nullptr) RestartInterval(split, state);
       if (!ss.has_rows || m.t > ss.last_row_t) {
         ss.anchor = state;
         ss.last_row_t = m.t;
@@ -862,15 +867,7 @@ Status SlidingWindow::Impl::PushRow(const Measurement& m) {
   }
   if (spec.scale.enabled()) parameters.push_back(ConstantBlock(m.sensor, true));
   AddMeasurement(m, prev, state, parameters);
-  if (split != nullptr) {
-    // The later row now measures from this one: rebuild its factor.
-    const Measurement later = split->row;
-    Block* later_state = split->blocks[1];
-    const std::vector<Block*> later_parameters(split->blocks.begin() + 2,
-                                               split->blocks.end());
-    RemoveFactor(split);
-    AddMeasurement(later, state, later_state, later_parameters);
-  }
+  if (split != nullptr) RestartInterval(split, state);  // it measures from here
   if (spec.type->num_states == 2 && (!ss.has_rows || m.t > ss.last_row_t)) {
     ss.anchor = state;
     ss.last_row_t = m.t;

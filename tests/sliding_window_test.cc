@@ -29,6 +29,8 @@
 namespace fgs {
 namespace {
 
+using testing::ExpectNear;
+
 // --- Problems ---------------------------------------------------------------
 
 using Problem = testing::LinearProblem;
@@ -91,19 +93,6 @@ std::vector<Measurement> Sorted(std::vector<Measurement> rows) {
       rows.begin(), rows.end(),
       [](const Measurement& a, const Measurement& b) { return a.t < b.t; });
   return rows;
-}
-
-// |a - b| <= tol max(1, |b|), entry by entry.
-void ExpectNear(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, double tol,
-                const std::string& what) {
-  ASSERT_EQ(a.rows(), b.rows()) << what;
-  ASSERT_EQ(a.cols(), b.cols()) << what;
-  for (int i = 0; i < a.rows(); ++i) {
-    for (int j = 0; j < a.cols(); ++j) {
-      EXPECT_NEAR(a(i, j), b(i, j), tol * std::max(1.0, std::abs(b(i, j))))
-          << what << " (" << i << "," << j << ")";
-    }
-  }
 }
 
 // Each filtered estimate equals the Kalman filter's at its time, and every

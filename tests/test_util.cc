@@ -4,6 +4,8 @@
 #include <sys/stat.h>
 #include <sys/wait.h>
 
+#include <algorithm>
+#include <cmath>
 #include <cstdio>
 #include <fstream>
 #include <sstream>
@@ -57,6 +59,18 @@ RunResult RunProgram(const std::string& program, const std::string& args) {
   std::remove(err.c_str());
   std::remove(dir.c_str());
   return r;
+}
+
+void ExpectNear(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, double tol,
+                const std::string& what) {
+  ASSERT_EQ(a.rows(), b.rows()) << what;
+  ASSERT_EQ(a.cols(), b.cols()) << what;
+  for (int i = 0; i < a.rows(); ++i) {
+    for (int j = 0; j < a.cols(); ++j) {
+      EXPECT_NEAR(a(i, j), b(i, j), tol * std::max(1.0, std::abs(b(i, j))))
+          << what << " (" << i << "," << j << ")";
+    }
+  }
 }
 
 }  // namespace fgs::testing

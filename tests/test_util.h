@@ -5,6 +5,8 @@
 
 #include <string>
 
+#include "Eigen/Core"
+
 namespace fgs::testing {
 
 // ../shared beside the clone (checks/, data/).
@@ -29,6 +31,11 @@ struct RunResult {
 // Runs one of the project's programs (by name, from the build tree) with
 // arguments given as one shell-quoted string.
 RunResult RunProgram(const std::string& program, const std::string& args);
+
+// |a - b| <= tol max(1, |b|), entry by entry (same sizes); `what` names the
+// comparison in failures.
+void ExpectNear(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, double tol,
+                const std::string& what);
 
 }  // namespace fgs::testing
 

@@ -48,6 +48,8 @@
 namespace fgs {
 namespace {
 
+using testing::ExpectNear;
+
 // A gate that, on consistent data, fires with probability 1e-12.
 constexpr double kNeverFires = 1.0 - 1e-12;
 
@@ -236,18 +238,6 @@ std::vector<double> OracleNis(const Problem& p, Mode mode,
     i = end;
   }
   return nis;
-}
-
-void ExpectNear(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, double tol,
-                const std::string& what) {
-  ASSERT_EQ(a.rows(), b.rows()) << what;
-  ASSERT_EQ(a.cols(), b.cols()) << what;
-  for (int i = 0; i < a.rows(); ++i) {
-    for (int j = 0; j < a.cols(); ++j) {
-      EXPECT_NEAR(a(i, j), b(i, j), tol * std::max(1.0, std::abs(b(i, j))))
-          << what << " (" << i << "," << j << ")";
-    }
-  }
 }
 
 // --- The NIS is the Kalman filter's -----------------------------------------
