@@ -14,7 +14,8 @@
 //                        with every covariance (the auto path), or Ceres's
 //                        solve (counter `iterations`) and the linearise +
 //                        block QR + selected inverse after it (the Ceres
-//                        path).
+//                        path); and freeing the graph (its Ceres problem and
+//                        cost functions) after the auto path.
 //
 // The argument is the number of states (the prior's and one a second). The
 // measurements are made here, in memory: the truth steps by the exact cv
@@ -193,7 +194,14 @@ void BM_KalmanRts(benchmark::State& state) {
 
 // The phases, as SmoothLog runs them. Each iteration rebuilds what the phase
 // needs untimed.
-enum class Phase { kBuild, kInitialGuess, kGaussNewton, kSolve, kCovariance };
+enum class Phase {
+  kBuild,
+  kInitialGuess,
+  kGaussNewton,
+  kSolve,
+  kCovariance,
+  kTeardown
+};
 
 void RunPhase(benchmark::State& state, Phase phase) {
   const Problem& p =
@@ -215,6 +223,15 @@ void RunPhase(benchmark::State& state, Phase phase) {
     if (phase == Phase::kCovariance) {
       CheckOk(state, SolveGraph(options, graph.get(), &summary, &converged,
                                 /*hand_over=*/true, &handed_over));
+    }
+    if (phase == Phase::kTeardown) {
+      std::vector<Eigen::MatrixXd> covs;
+      double cost = 0.0;
+      bool settled = false;
+      CheckOk(state,
+              PolishAndComputeCovariances(
+                  graph->OrderedBlocks(), graph.get(), &covs, &cost, &settled,
+                  nullptr, GaussNewtonFromGuessOptions(options)));
     }
     state.ResumeTiming();
     switch (phase) {
@@ -249,6 +266,8 @@ void RunPhase(benchmark::State& state, Phase phase) {
           std::fprintf(stderr, "%s\n", summary.FullReport().c_str());
         }
         break;
+      case Phase::kTeardown:
+        break;
       case Phase::kCovariance: {
         // Square-root Gauss-Newton passes (linearise, block QR, step) and
         // the selected inverse.
@@ -265,9 +284,13 @@ void RunPhase(benchmark::State& state, Phase phase) {
         break;
       }
     }
-    state.PauseTiming();
-    graph.reset();  // Ceres's teardown is not part of any phase
-    state.ResumeTiming();
+    if (phase == Phase::kTeardown) {
+      graph.reset();  // the graph after the auto path, freed
+    } else {
+      state.PauseTiming();
+      graph.reset();  // Ceres's teardown is not part of the other phases
+      state.ResumeTiming();
+    }
   }
   if (phase == Phase::kSolve) state.counters["iterations"] = iterations;
   if (phase == Phase::kCovariance || phase == Phase::kGaussNewton)
@@ -279,6 +302,9 @@ void BM_PhaseBuildGraph(benchmark::State& state) {
 }
 void BM_PhaseInitialGuess(benchmark::State& state) {
   RunPhase(state, Phase::kInitialGuess);
+}
+void BM_PhaseTeardown(benchmark::State& state) {
+  RunPhase(state, Phase::kTeardown);
 }
 void BM_PhaseGaussNewton(benchmark::State& state) {
   RunPhase(state, Phase::kGaussNewton);
@@ -306,6 +332,7 @@ void RegisterAll() {
       {"BM_PhaseBuildGraph", BM_PhaseBuildGraph},
       {"BM_PhaseInitialGuess", BM_PhaseInitialGuess},
       {"BM_PhaseGaussNewton", BM_PhaseGaussNewton},
+      {"BM_PhaseTeardown", BM_PhaseTeardown},
       {"BM_PhaseCeresSolve", BM_PhaseCeresSolve},
       {"BM_PhaseCovariances", BM_PhaseCovariances},
   };
@@ -362,7 +389,8 @@ class RatioReporter : public benchmark::ConsoleReporter {
             ceres->second.cpu / rts->second.cpu);
       }
       // The phases' share of SmoothLog on each path; the rest is
-      // OrderedBlocks, the result's assembly and the graph's teardown.
+      // OrderedBlocks, the result's assembly, memory effects (and, on the
+      // Ceres path, the graph's teardown).
       auto rest = [&](const char* name, const Times& whole,
                       std::vector<const char*> phases) {
         Times sum;
@@ -380,7 +408,7 @@ class RatioReporter : public benchmark::ConsoleReporter {
       };
       rest("SmoothLog (auto)", batch,
            {"BM_PhaseBuildGraph/", "BM_PhaseInitialGuess/",
-            "BM_PhaseGaussNewton/"});
+            "BM_PhaseGaussNewton/", "BM_PhaseTeardown/"});
       if (ceres != all.end()) {
         rest("SmoothLog (ceres)", ceres->second,
              {"BM_PhaseBuildGraph/", "BM_PhaseInitialGuess/",

@@ -168,8 +168,7 @@ void BM_LargeLog(benchmark::State& state) {
     });
     if (!result.converged) std::abort();
     state.counters["gated_rows"] = static_cast<double>(result.gated.size());
-    state.counters["iterations"] =
-        static_cast<double>(result.summary.iterations.size() - 1);
+    state.counters["iterations"] = result.ceres_iterations;  // Ceres's
   }
   std::ifstream file(path, std::ios::binary | std::ios::ate);
   state.counters["log_MB"] = static_cast<double>(file.tellg()) / 1048576.0;
