@@ -5,7 +5,8 @@
 // The solver (SmootherOptions::solver): by default (kAuto) Gauss-Newton in
 // square-root form (PolishAndComputeCovariances) from the EKF + RTS initial
 // guess, which on a linear problem lands on the answer in one step and on a
-// mildly nonlinear one converges in two or three; only if it does not settle
+// mildly nonlinear one converges in a few (data/ and the bench settle in 2
+// to 5 linearisations); only if it does not settle
 // there (a guess far from the optimum, a step that raises the cost, a cost
 // that is not finite) does Ceres (Levenberg-Marquardt, SPARSE_NORMAL_CHOLESKY
 // on SuiteSparse), the globaliser, solve from the same guess, followed by

@@ -400,8 +400,8 @@ std::vector<BadInput> Cases() {
   c.push_back(FlagCase("SmoothUnknownInitialGuess", "fgs_smooth",
                        sm + " --initial_guess=magic", "--initial_guess must be",
                        smooth_out));
-  c.push_back(FlagCase("SmoothUnknownSolver", "fgs_smooth",
-                       sm + " --solver=lm", "--solver must be", smooth_out));
+  c.push_back(FlagCase("SmoothUnknownSolver", "fgs_smooth", sm + " --solver=lm",
+                       "--solver must be", smooth_out));
   c.push_back(FlagCase("SmoothBoolFlagValue", "fgs_smooth",
                        sm + " --allow_unconverged=maybe", "illegal value",
                        smooth_out));
