@@ -13,9 +13,11 @@ build=${FGS_ASAN_BUILD_DIR:-$root/build-asan}
 jobs=${FGS_JOBS:-$(nproc)}
 
 "$root/scripts/install_deps.sh"
-# -O2 with debug information: fast enough for the suite, with line numbers
-# in the reports.
+# -O1 with line tables (-g1): half the compile time of -O2 -g, fast enough
+# for the suite, line numbers in the reports. No NDEBUG: Eigen's bounds
+# assertions and glog's DCHECKs are on too.
 cmake -S "$root" -B "$build" -DCMAKE_BUILD_TYPE=RelWithDebInfo \
+  -DCMAKE_CXX_FLAGS_RELWITHDEBINFO="-O1 -g1" \
   -DFGS_SANITIZE=ON -DFGS_BUILD_BENCHMARKS=OFF >"$build.cmake.log" 2>&1 ||
   { cat "$build.cmake.log"; exit 1; }
 make -C "$build" -j"$jobs" >"$build.make.log" 2>&1 ||
