@@ -5,6 +5,7 @@
 
 #include "ceres/cost_function.h"
 #include "ceres/loss_function.h"
+#include "glog/logging.h"
 
 namespace fgs {
 namespace {
@@ -105,6 +106,8 @@ Status Linearize(ceres::Problem& problem,
   index.reserve(blocks.size() * 2);
   for (size_t i = 0; i < blocks.size(); ++i) {
     index[blocks[i].data] = static_cast<int>(i);
+    // The cost functions' own Jacobians are in the ambient space.
+    DCHECK(!problem.HasManifold(blocks[i].data)) << blocks[i].label;
   }
   *cost = 0.0;
   std::vector<ceres::ResidualBlockId> ids;

@@ -17,7 +17,11 @@
 namespace fgs {
 
 // Fills *qr (made for the blocks' sizes) and *cost = |r|^2 / 2. Fails if a
-// residual or Jacobian is not finite.
+// residual or Jacobian is not finite. The cost functions are evaluated
+// directly (not through Problem::EvaluateResidualBlock), so the blocks must
+// not have a manifold: their Jacobians would be the ambient ones. (The
+// calibrator, whose truths hold components by a SubsetManifold, linearises
+// through the Problem, in the tangent spaces.)
 Status Linearize(ceres::Problem& problem,
                  const std::vector<FactorGraph::Block>& blocks, BlockQr* qr,
                  double* cost);
