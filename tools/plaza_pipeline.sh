@@ -1,36 +1,41 @@
 #!/bin/sh
 # The Plaza2 real-data pipeline (docs/plaza2.md, Results):
 #   1. convert the data set (tools/plaza_to_fgs.py),
-#   2. calibrate on it with its truth (fgs_calibrate), once with every bias
-#      and scale setup.yaml asks for, once without the wheel's scale (see
-#      docs/plaza2.md: held at 10 Hz, the truth's heading is the vehicle's,
-#      not the direction of travel the ct model's heading is, and the solver
-#      then fakes a wheel scale),
+#   2. calibrate on it with its truth's positions (fgs_calibrate
+#      --truths=truth.csv, t,x1,x2: the truth's heading is the vehicle's,
+#      not the direction of travel the ct model's heading is, and held to
+#      it the solver fakes a wheel scale; see docs/plaza2.md), once with
+#      every bias and scale setup.yaml asks for, once without the wheel's
+#      scale,
 #   3. smooth the log (fgs_smooth): uncalibrated (setup_nominal.yaml), with
 #      each calibration, and with biases and scales estimated jointly
 #      (setup.yaml),
-#   4. compare each with the truth (fgs_evaluate) and with dead reckoning
-#      (tools/dead_reckoning.py).
+#   4. compare each with the truth (fgs_evaluate against truth_pose.csv,
+#      t,x1,x2,x4: the position RMSE, and a heading error that includes the
+#      side slip; the whole output in evaluate_NAME.txt) and with dead
+#      reckoning (tools/dead_reckoning.py).
 #
 # usage: tools/plaza_pipeline.sh [INPUT_DIR [WORK_DIR [BUILD_DIR]]]
-#   INPUT_DIR  a Plaza-shaped folder (default ../shared/data/plaza2)
-#   WORK_DIR   where the outputs go (default /tmp/fgs_plaza2)
+#   INPUT_DIR  a Plaza-shaped folder (default data/plaza2 in the repository)
+#   WORK_DIR   where the outputs go (default a fresh folder from mktemp -d,
+#              printed)
 #   BUILD_DIR  the build tree with the programs (default build)
 # FGS_PIPELINE_QUICK=1 runs only the uncalibrated and the calibrated smoothing
 # (the ctest). Prints a table, and one line `rmse NAME METRES` per run.
 set -eu
 
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
-IN=${1:-$ROOT/../shared/data/plaza2}
-WORK=${2:-/tmp/fgs_plaza2}
+IN=${1:-$ROOT/data/plaza2}
+WORK=${2:-$(mktemp -d "${TMPDIR:-/tmp}/fgs_plaza2.XXXXXX")}
 BUILD=${3:-$ROOT/build}
 QUICK=${FGS_PIPELINE_QUICK:-0}
 PY=/usr/bin/python3
 mkdir -p "$WORK"
 
-rmse() {  # estimates.csv -> position RMSE against the truth
-  "$BUILD/fgs_evaluate" --estimates="$1" --truth="$WORK/truth.csv" |
-    sed -n 's/^position_rmse //p'
+rmse() {  # NAME -> position RMSE of estimates_NAME.csv against the truth
+  "$BUILD/fgs_evaluate" --estimates="$WORK/estimates_$1.csv" \
+    --truth="$WORK/truth_pose.csv" >"$WORK/evaluate_$1.txt"
+  sed -n 's/^position_rmse //p' "$WORK/evaluate_$1.txt"
 }
 
 converged() {  # program output -> "converged" or "NOT converged"
@@ -41,7 +46,7 @@ smooth() {  # NAME SETUP
   "$BUILD/fgs_smooth" --setup="$2" --log="$WORK/log.csv" \
     --out="$WORK/estimates_$1.csv" --biases_out="$WORK/biases_$1.csv" \
     --allow_unconverged >"$WORK/smooth_$1.txt" 2>&1
-  echo "$1 $(rmse "$WORK/estimates_$1.csv") $(converged "$WORK/smooth_$1.txt")" \
+  echo "$1 $(rmse "$1") $(converged "$WORK/smooth_$1.txt")" \
     >>"$WORK/results.txt"
 }
 
@@ -69,7 +74,7 @@ fi
 DR=$("$PY" "$ROOT/tools/dead_reckoning.py" "$IN" | sed -n 's/^dead_reckoning_rmse //p')
 
 echo
-echo "calibration (fgs_calibrate with the truth, setup.yaml):"
+echo "calibration (fgs_calibrate with the truth's positions, setup.yaml):"
 sed 's/^/  /' "$WORK/calibrate_calibrated.txt"
 # glog's held-back warnings (lines "W<date> <time> <thread> <file:line>] ...").
 grep -h '^W' "$WORK/calibrate_calibrated.log" | sed 's/^[^]]*\] /  warning: /' || true

@@ -3,8 +3,8 @@
 
 Usage: plaza_to_fgs.py INPUT_DIR OUTPUT_DIR [--no-heading-scale]
 
-INPUT_DIR holds four CSV files with one header line each (see
-/work/shared/data/plaza2/README.md):
+INPUT_DIR holds four CSV files with one header line each (the repository's
+data/plaza2 is one such folder; its README.md describes the files):
 
   odometry.csv      t,delta_distance,delta_heading  (increments since the
                     previous row; row i covers (t[i-1], t[i]])
@@ -17,7 +17,11 @@ OUTPUT_DIR (created if missing) receives, each written atomically:
   log.csv             t,sensor,y1: every odometry row as a `wheel` (distance)
                       row and a `heading` (heading_change) row, every range
                       as a `beacon_<id>` row, time-ordered
-  truth.csv           t,x1,x2,x4: position and heading of the ct state
+  truth.csv           t,x1,x2: the ground truth's positions only, at the
+                      rows where it moves (and its first and last row), the
+                      truth to calibrate with (fgs_calibrate --truths=...)
+  truth_pose.csv      t,x1,x2,x4: positions and the ground truth's heading,
+                      for evaluation only (see "The truth's heading" below)
   setup.yaml          ct setup whose noise values come from the study below,
                       asking fgs to estimate constant biases and scales
   setup_nominal.yaml  the same setup without any bias or scale entries
@@ -39,6 +43,69 @@ The study compares every sensor with the ground truth:
 Integrated sensors and the motion get the largest value over the scales
 (conservative, so that a smoother's NEES stays honest); docs/plaza2.md
 explains each choice and gives plaza2's numbers.
+
+Physical floors. Every std, q and prior std chosen from the data is at
+least a floor that a real sensor (or a real car) of its kind cannot beat: a
+statistic against a ground truth that was itself computed from the sensor
+(plaza2's odometry agrees with its truth to 1.7e-05 m and 2.4e-06 rad per
+row) measures how the truth was made, not the sensor's noise, and a std
+that small would make the smoother treat the sensor as exact. The floors
+(constants below; the report and the setup's comment say
+"(floor; the data gave ...)" where one decides a value):
+
+  range std         0.05 m. A radio range is a time of flight, 0.3 m per
+                    ns: 5 cm is a timing error of 0.17 ns, about what the
+                    best UWB radios reach in clear line of sight (plaza2's
+                    ranges show 0.56 m).
+  wheel std         per row, at least 1 % of the median |delta_distance|
+                    per row and at least 1 mm. Tyre radius (load, speed,
+                    cornering) and slip change a car's distance by about
+                    1 % from row to row; quantisation and time stamps give
+                    a millimetre per row even with a fine encoder (a 1 ms
+                    stamp error at plaza2's 4.8 m/s is 4.8 mm).
+  heading std       per row, 1e-3 rad. A heading increment from two wheel
+                    encoders (1 mm each over a track of about 1.5 m is
+                    0.9e-3 rad), or from a yaw-rate gyro, whose scale
+                    nonlinearity (0.1 to 0.5 % of the turn) and time stamps
+                    (1 ms at the 0.9 rad/s of a sharp turn is 0.9e-3 rad)
+                    count in every turn, is not better than that.
+  q_speed           1.5 a^2 T with a = 1 m/s^2 and T the study's shortest
+                    block: what the study's own estimator gives for a car
+                    accelerating or braking steadily at 1 m/s^2, the gentle
+                    end of ordinary driving (1 to 3 m/s^2). A smaller q
+                    fights every start and stop.
+  q_turn_rate       1.5 alpha^2 T with alpha = 0.5 rad/s^2: entering a
+                    right-angle turn at low speed takes the turn rate from
+                    0 to about 0.8 rad/s in 1.5 s.
+  prior std         position at least the range floor (it is one range's
+                    std); heading at least 0.01 rad (the truth's body
+                    heading and the direction of travel differ by side slip
+                    and mounting, rarely less than half a degree); speed at
+                    least 1 m/s and turn rate at least 0.2 rad/s (neither
+                    is in the truth: the prior must not claim to know them
+                    better than a car rolling off at walking pace on its
+                    tightest turn, about 5 m radius).
+  calibration       scale prior_std at least 0.01 (a prior tighter than 1 %
+  prior_std         would claim a calibration before calibrating); range
+                    bias at least the (floored) range std; heading bias (a
+                    rate) at least the heading floor per median odometry
+                    step.
+
+The truth's heading. Plaza2's ground truth heading is the vehicle's body
+heading; the ct state's heading x4 is the direction of travel. They differ
+by side slip and mounting (rms 0.036 rad on plaza2's moving steps), and a
+calibration that holds the state to the truth heading forces a sideways
+step into every ct motion factor, which the least-squares optimum absorbs
+by faking a wheel scale (docs/plaza2.md). So truth.csv, the truth to
+calibrate with, has the positions only; truth_pose.csv adds the truth's
+heading, for evaluation (a heading error against it includes the slip).
+Held positions in turn fix the ct heading to the direction of each truth
+step, which is only meaningful while the vehicle moves: at rest plaza2's
+truth creeps sideways (about 7 mm/s in its first 21 s) in directions that
+are noise. truth.csv therefore has the rows whose two neighbouring truth
+steps are both faster than MOVING_FRACTION of the largest step speed
+(plaza2: 0.96 m/s, 3770 of 4091 rows), plus the first and the last row,
+which fgs_calibrate needs for the truth to cover the log.
 
 Malformed or inconsistent input gives a one-line `file:line: what` error on
 stderr and exit status 1; nothing is written in that case.
@@ -66,6 +133,25 @@ HUBER_SCALE = 3.0
 MIN_RANGES_PER_BEACON = 10
 # Fewest pairs of moving blocks (or moving steps) for a heading statistic.
 MIN_BLOCK_PAIRS = 10
+# Physical floors (reasons in the module docstring and docs/plaza2.md): no
+# chosen value goes below these, whatever the data give.
+# Range std (m).
+RANGE_STD_FLOOR = 0.05
+# Wheel distance std per row: this fraction of the median |delta_distance|
+# per row, and at least WHEEL_STD_FLOOR_MIN (m).
+WHEEL_STD_FLOOR_FRACTION = 0.01
+WHEEL_STD_FLOOR_MIN = 1e-3
+# Heading change std per row (rad).
+HEADING_STD_FLOOR = 1e-3
+# Accelerations a car needs: q_speed >= 1.5 a^2 T and q_turn_rate >=
+# 1.5 alpha^2 T at the study's shortest block T.
+ACCELERATION_FLOOR = 1.0       # m/s^2
+TURN_ACCELERATION_FLOOR = 0.5  # rad/s^2
+# Prior on the first state: heading (rad), speed (m/s), turn rate (rad/s);
+# the position's floor is RANGE_STD_FLOOR.
+PRIOR_HEADING_STD_FLOOR = 0.01
+PRIOR_SPEED_STD_FLOOR = 1.0
+PRIOR_TURN_RATE_STD_FLOOR = 0.2
 # Smallest prior std given to a scale error k (1 %): a calibration prior
 # should be loose even when the fitted value is near zero.
 MIN_SCALE_PRIOR_STD = 0.01
@@ -627,6 +713,8 @@ def study(data, heading_scale):
                          os.path.join(data["dir"], "ground_truth.csv"))
     odometry = Odometry(data["odometry"], truth)
     return {"truth": truth,
+            "truth_rows": data["truth"],
+            "scales": scales,
             "ranges": study_ranges(data, truth),
             "wheel": study_wheel(data, truth, odometry, scales),
             "heading": study_heading(data, truth, odometry, scales,
@@ -640,13 +728,24 @@ def study(data, heading_scale):
 # Choosing the setup's numbers
 # ---------------------------------------------------------------------------
 
-def positive_std(values, what, why="residuals against the ground truth "
-                 "are exactly zero"):
-    """The largest of `values`, which must be positive to be a noise value."""
-    value = max(values)
-    if not value > 0:
-        raise InputError(f"{what}: {why}; cannot choose a noise value")
-    return value
+def floored(c, name, data_value, floor, what):
+    """c[name] = max(data_value, floor); records the floor and the data's
+    value in c["floor"] and c["data"], for the report and the setup's
+    comment. data_value must be a number (0 is allowed: the floor then
+    decides)."""
+    if not math.isfinite(data_value):
+        raise InputError(f"{what}: the noise study gave {data_value}; "
+                         "cannot choose a noise value")
+    c["floor"][name] = floor
+    c["data"][name] = data_value
+    c[name] = max(data_value, floor)
+
+
+def floor_note(c, name, digits=3):
+    """'(floor; the data gave X)' if the floor decided c[name], else ''."""
+    if name in c["floor"] and c["floor"][name] > c["data"][name]:
+        return f" (floor; the data gave {c['data'][name]:.{digits}g})"
+    return ""
 
 
 def choose(data, stats, heading_scale):
@@ -655,53 +754,71 @@ def choose(data, stats, heading_scale):
     Integrated sensors (wheel, heading) get the largest per-row std over
     one row and all block scales, so that their accumulated error is
     covered too; the heading's block statistic is against the course,
-    which is what the ct heading is.
+    which is what the ct heading is. Every value is then held at least at
+    its physical floor (module docstring).
     """
     ranges, wheel = stats["ranges"], stats["wheel"]
     heading, motion = stats["heading"], stats["motion"]
     fitted = [b for b in ranges["beacons"].values() if "k" in b]
     ranges_path = os.path.join(data["dir"], "ranges.csv")
     odometry_path = os.path.join(data["dir"], "odometry.csv")
+    truth_path = os.path.join(data["dir"], "ground_truth.csv")
     heading_row_std = (heading["robust_std"] if heading_scale
                        else heading["bias_only_robust_std"])
-    c = {}
-    c["range_std"] = positive_std(
-        [ranges["robust_std"] or ranges["std"]], ranges_path)
-    c["wheel_std"] = positive_std(
-        [wheel["robust_std"] or wheel["std"]]
-        + [sigma for _, sigma in wheel["per_scale"]], odometry_path)
-    c["heading_std"] = positive_std(
-        [heading_row_std or heading["std"]]
-        + [sigma for _, sigma in heading["per_scale"]], odometry_path)
-    truth_path = os.path.join(data["dir"], "ground_truth.csv")
-    c["q_speed"] = positive_std([motion["q_speed"]], truth_path,
-                                "the truth's speed never changes")
-    c["q_turn_rate"] = positive_std([motion["q_turn_rate"]], truth_path,
-                                    "the truth's turn rate never changes")
+    dt = stats["odometry_median_dt"]
+    c = {"floor": {}, "data": {}}
+    floored(c, "range_std", ranges["robust_std"] or ranges["std"],
+            RANGE_STD_FLOOR, ranges_path)
+    c["wheel_median_distance"] = float(
+        np.median(np.abs(data["odometry"][:, 1])))
+    floored(c, "wheel_std",
+            max([wheel["robust_std"] or wheel["std"]]
+                + [sigma for _, sigma in wheel["per_scale"]]),
+            max(WHEEL_STD_FLOOR_FRACTION * c["wheel_median_distance"],
+                WHEEL_STD_FLOOR_MIN), odometry_path)
+    floored(c, "heading_std",
+            max([heading_row_std or heading["std"]]
+                + [sigma for _, sigma in heading["per_scale"]]),
+            HEADING_STD_FLOOR, odometry_path)
+    T = stats["scales"][0]
+    floored(c, "q_speed", motion["q_speed"],
+            1.5 * ACCELERATION_FLOOR ** 2 * T, truth_path)
+    floored(c, "q_turn_rate", motion["q_turn_rate"],
+            1.5 * TURN_ACCELERATION_FLOOR ** 2 * T, truth_path)
     # Calibration priors: loose, twice the largest value found (a range
     # bias also covers the raw mean offset a bias-only model would have to
-    # take), never tighter than the noise (range bias), one row's noise per
-    # row (heading bias, a rate) or 1 % (scales).
-    c["range_bias_prior"] = max(
-        [c["range_std"]] + [2 * abs(b["s"]) for b in fitted]
-        + [abs(b["mean_offset"]) for b in fitted])
-    c["range_scale_prior"] = max(
-        [MIN_SCALE_PRIOR_STD] + [2 * abs(b["k"]) for b in fitted])
-    c["wheel_scale_prior"] = max(MIN_SCALE_PRIOR_STD, 2 * abs(wheel["k"]))
-    c["heading_bias_prior"] = max(
-        heading_row_std / stats["odometry_median_dt"],
-        2 * abs(heading["s"]), 2 * abs(heading["bias_only_s"]))
-    c["heading_scale_prior"] = max(MIN_SCALE_PRIOR_STD,
-                                   2 * abs(heading["k"]))
+    # take), never tighter than the noise (range bias, with its floor), one
+    # row's noise per row (heading bias, a rate; with the heading floor) or
+    # 1 % (scales).
+    floored(c, "range_bias_prior",
+            max([2 * abs(b["s"]) for b in fitted]
+                + [abs(b["mean_offset"]) for b in fitted] + [0.0]),
+            c["range_std"], ranges_path)
+    floored(c, "range_scale_prior",
+            max([2 * abs(b["k"]) for b in fitted] + [0.0]),
+            MIN_SCALE_PRIOR_STD, ranges_path)
+    floored(c, "wheel_scale_prior", 2 * abs(wheel["k"]),
+            MIN_SCALE_PRIOR_STD, odometry_path)
+    floored(c, "heading_bias_prior",
+            max(heading_row_std / dt, 2 * abs(heading["s"]),
+                2 * abs(heading["bias_only_s"])),
+            HEADING_STD_FLOOR / dt, odometry_path)
+    floored(c, "heading_scale_prior", 2 * abs(heading["k"]),
+            MIN_SCALE_PRIOR_STD, odometry_path)
     # Prior on the first state: position as good as one range (the ranges
     # then settle the absolute position), heading as good as the truth's
     # heading matches its course (rms), speed and turn rate (mean 0, not in
-    # the truth) as wide as the largest values the truth shows.
-    c["prior_position_std"] = c["range_std"]
+    # the truth) as wide as the largest values the truth shows; each at
+    # least its floor.
+    floored(c, "prior_position_std", c["data"]["range_std"],
+            RANGE_STD_FLOOR, ranges_path)
     rms = stats["truth_heading"]["rms"]
-    c["prior_heading_std"] = rms if rms else FALLBACK_HEADING_STD
-    c["prior_speed_std"] = max(motion["max_speed"], 1e-3)
-    c["prior_turn_rate_std"] = max(motion["max_turn_rate"], 1e-3)
+    floored(c, "prior_heading_std", rms if rms else FALLBACK_HEADING_STD,
+            PRIOR_HEADING_STD_FLOOR, truth_path)
+    floored(c, "prior_speed_std", motion["max_speed"],
+            PRIOR_SPEED_STD_FLOOR, truth_path)
+    floored(c, "prior_turn_rate_std", motion["max_turn_rate"],
+            PRIOR_TURN_RATE_STD_FLOOR, truth_path)
     return c
 
 
@@ -747,10 +864,54 @@ def render_log(data, t0):
     return text, dropped
 
 
+def calibration_truth_rows(truth_rows):
+    """Which truth rows go into truth.csv, and the speed threshold.
+
+    A row is kept when both truth steps next to it are moving (faster than
+    MOVING_FRACTION of the largest step speed), and the first and last rows
+    always (fgs_calibrate wants the truth to cover the log). Held positions
+    fix the ct heading to the direction of each step; at rest that
+    direction is noise (plaza2's truth creeps sideways at about 7 mm/s
+    during its 21 s standstill), so resting rows are left out and the
+    heading there is the odometry's.
+    """
+    t, x, y = truth_rows[:, 0], truth_rows[:, 1], truth_rows[:, 2]
+    speed = np.hypot(np.diff(x), np.diff(y)) / np.diff(t)
+    threshold = MOVING_FRACTION * float(np.max(speed))
+    moving = speed > threshold
+    keep = np.zeros(len(t), dtype=bool)
+    keep[1:-1] = moving[:-1] & moving[1:]
+    keep[0] = keep[-1] = True
+    return keep, threshold
+
+
 def render_truth(data):
+    """truth.csv: positions only, at the moving rows, the truth to
+    calibrate with (the truth's heading is the body's, not the ct heading;
+    module docstring)."""
+    keep, _ = calibration_truth_rows(data["truth"])
+    lines = ["t,x1,x2"]
+    lines += [f"{t!r},{x!r},{y!r}"
+              for (t, x, y, _), k in zip(data["truth"], keep) if k]
+    return "\n".join(lines) + "\n"
+
+
+def render_truth_pose(data):
+    """truth_pose.csv: positions and the truth's heading, for evaluation."""
     lines = ["t,x1,x2,x4"]
     lines += [f"{t!r},{x!r},{y!r},{h!r}" for t, x, y, h in data["truth"]]
     return "\n".join(lines) + "\n"
+
+
+def source_name(directory):
+    """The input folder as the setup's comment names it: relative to the
+    repository when inside it (data/plaza2), else as given, so that no
+    machine's absolute path is written for the repository's own data."""
+    root = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+    path = os.path.abspath(directory)
+    if os.path.commonpath([root, path]) == root:
+        return os.path.relpath(path, root)
+    return directory
 
 
 def scale_list(per_scale):
@@ -763,7 +924,7 @@ def render_setup(data, stats, c, calibrated, heading_scale):
     ranges, wheel, heading = stats["ranges"], stats["wheel"], stats["heading"]
     motion = stats["motion"]
     g = 4  # significant digits of the noise values
-    source = os.path.abspath(data["dir"]).replace("\n", " ")
+    source = source_name(data["dir"]).replace("\n", " ")
     head_fit = (f"(1+k) dh + s dt, k = {heading['k']:.3g}, s = "
                 f"{heading['s']:.3g} rad/s" if heading_scale else
                 f"dh + s dt, s = {heading['bias_only_s']:.3g} rad/s")
@@ -778,38 +939,71 @@ def render_setup(data, stats, c, calibrated, heading_scale):
         + ("calibrated: constant biases and scales to be estimated."
            if calibrated else "nominal: no bias or scale models."),
         "Every noise value is computed from the data against the ground "
-        "truth (details and numbers in docs/plaza2.md):",
-        f"- beacon_* std {c['range_std']:.{g}g} m: robust std (1.4826*MAD) "
+        "truth (details and numbers in docs/plaza2.md), then held at least "
+        "at a physical floor that a real sensor or car of its kind cannot "
+        "beat (listed in tools/plaza_to_fgs.py); where the floor decided, "
+        "the entry says so and gives what the data gave.",
+        f"- beacon_* std {c['range_std']:.{g}g} m{floor_note(c, 'range_std')}"
+        ": robust std (1.4826*MAD) "
         "of range - (1+k) d - s, d the distance from the truth "
         "(interpolated) to the beacon, k and s fitted per beacon, pooled "
         f"over {ranges['n']} ranges; {ranges['outliers']} beyond "
         f"{OUTLIER_SIGMAS:g} std: {loss}.",
-        f"- wheel std {c['wheel_std']:.{g}g} m: the largest of the per-row "
+        f"- wheel std {c['wheel_std']:.{g}g} m{floor_note(c, 'wheel_std')}: "
+        "the largest of the per-row "
         "robust std of delta_distance - (1+k) truth path length "
         f"({wheel['robust_std']:.3g}, k = {wheel['k']:.3g}) and the per-row "
         "std white noise needs to explain the residual summed over blocks "
-        f"of T ({scale_list(wheel['per_scale'])}).",
-        f"- heading std {c['heading_std']:.{g}g} rad: the largest of the "
+        f"of T ({scale_list(wheel['per_scale'])}); floor "
+        f"{c['floor']['wheel_std']:.{g}g} m = max("
+        f"{WHEEL_STD_FLOOR_FRACTION:g} * median distance per row "
+        f"{c['wheel_median_distance']:.3g} m, {WHEEL_STD_FLOOR_MIN:g} m).",
+        f"- heading std {c['heading_std']:.{g}g} rad"
+        f"{floor_note(c, 'heading_std')}: the largest of the "
         f"per-row robust std of delta_heading - ({head_fit}) against the "
         f"truth heading ({head_row:.3g}) and the per-row std white noise "
         "needs to explain the corrected odometry heading against the "
         "truth's course (the ct heading) over blocks of T "
         f"({scale_list(heading['per_scale'])}).",
-        "- motion: q_speed = 1.5 mean(diff^2) / T of the truth's speed "
+        f"- motion: q_speed {c['q_speed']:.{g}g}{floor_note(c, 'q_speed')}"
+        f", q_turn_rate {c['q_turn_rate']:.{g}g}"
+        f"{floor_note(c, 'q_turn_rate')}: "
+        "q_speed = 1.5 mean(diff^2) / T of the truth's speed "
         "averaged over blocks of T, q_turn_rate = mean(diff2^2) / (0.55 "
         "T^3) of the truth's block course (the ct heading; also 1.5 "
         "mean(diff^2) / T of its heading's turn rate), for T = "
-        f"{scales} s; the largest over T.",
+        f"{scales} s; the largest over T; floors "
+        f"{c['floor']['q_speed']:.{g}g} and "
+        f"{c['floor']['q_turn_rate']:.{g}g} (1.5 a^2 T at the shortest T, "
+        f"a = {ACCELERATION_FLOOR:g} m/s^2 and "
+        f"{TURN_ACCELERATION_FLOOR:g} rad/s^2).",
         "- prior: the truth's first pose; position std = range std, heading "
         "std = rms of truth course - heading; speed and turn rate have "
-        "mean 0 and std = the largest |speed| and |turn rate| in the truth.",
+        "mean 0 and std = the largest |speed| and |turn rate| in the truth"
+        + "".join(f"; {label} {c[name]:.{g}g}{floor_note(c, name)}"
+                  for label, name in (
+                      ("position", "prior_position_std"),
+                      ("heading", "prior_heading_std"),
+                      ("speed", "prior_speed_std"),
+                      ("turn rate", "prior_turn_rate_std"))
+                  if floor_note(c, name)) + ".",
     ]
     if calibrated:
         comment.append(
             "- calibration prior_std: twice the largest fitted value (range "
             "bias: also the raw mean offset), at least the range std (range "
-            "bias), one row's heading noise per row (heading bias) or 0.01 "
-            "(scales).")
+            "bias), one row's heading noise and at least the heading floor, "
+            "per odometry step (heading bias, a rate) or 0.01 (scales)"
+            + "".join(f"; {label} {c[name]:.{g}g}{floor_note(c, name)}"
+                      for label, name in (
+                          ("range bias", "range_bias_prior"),
+                          ("range scale", "range_scale_prior"),
+                          ("wheel scale", "wheel_scale_prior"),
+                          ("heading bias", "heading_bias_prior"),
+                          ("heading scale", "heading_scale_prior"))
+                      if floor_note(c, name)
+                      and (heading_scale or name != "heading_scale_prior"))
+            + ".")
     t0, x0, y0, h0 = data["truth"][0]
     out = ["# " + line for paragraph in comment
            for line in textwrap.wrap(paragraph, 76, subsequent_indent="  ",
@@ -898,35 +1092,65 @@ def report(stats, c, dropped, heading_scale):
           f"robust_std={ranges['robust_std']:.4f} m std={ranges['std']:.4f} "
           f"m, {ranges['outliers']} beyond {OUTLIER_SIGMAS:g} std -> "
           + ("huber loss" if ranges["has_outliers"] else "no robust loss")
-          + f"; chosen std {c['range_std']:.4g} m")
+          + f"; chosen std {c['range_std']:.4g} m"
+          + floor_note(c, "range_std", 4))
     print(f"wheel: n={wheel['n']} k={wheel['k']:+.3e} "
           f"mean_residual={wheel['mean_residual']:+.3e} m "
           f"robust_std={wheel['robust_std']:.4g} m std={wheel['std']:.4g} m;"
           f" per-row std over blocks {scale_list(wheel['per_scale'])}; "
-          f"chosen std {c['wheel_std']:.4g} m")
+          f"chosen std {c['wheel_std']:.4g} m"
+          + floor_note(c, "wheel_std", 4)
+          + f", floor max({WHEEL_STD_FLOOR_FRACTION:g} * median distance "
+          f"per row {c['wheel_median_distance']:.4g} m, "
+          f"{WHEEL_STD_FLOOR_MIN:g} m)")
     print(f"heading: n={heading['n']} k={heading['k']:+.5f} "
           f"s={heading['s']:+.4e} rad/s robust_std="
           f"{heading['robust_std']:.4g} rad std={heading['std']:.4g} rad; "
           f"bias only s={heading['bias_only_s']:+.4e} rad/s robust_std="
           f"{heading['bias_only_robust_std']:.4g} rad; per-row std vs course"
           f" over blocks {scale_list(heading['per_scale'])}; chosen std "
-          f"{c['heading_std']:.4g} rad")
+          f"{c['heading_std']:.4g} rad" + floor_note(c, "heading_std", 4))
     per_scale = ", ".join(
         f"{s['T']:.2g} s: {s['q_speed']:.3g}/"
         + (f"{s['q_turn_course']:.3g}" if s["q_turn_course"] is not None
            else "n/a")
         + f"/{s['q_turn_heading']:.3g}" for s in motion["per_scale"])
-    print(f"motion: q_speed={c['q_speed']:.4g} m^2/s^3 q_turn_rate="
-          f"{c['q_turn_rate']:.4g} rad^2/s^3 (largest of q_speed/q_turn "
-          f"from course/from heading at {per_scale})")
+    print(f"motion: q_speed={c['q_speed']:.4g} m^2/s^3"
+          + floor_note(c, "q_speed", 4) + " q_turn_rate="
+          f"{c['q_turn_rate']:.4g} rad^2/s^3"
+          + floor_note(c, "q_turn_rate", 4) + " (largest of q_speed/q_turn "
+          f"from course/from heading at {per_scale}; floors "
+          f"{c['floor']['q_speed']:.4g}/{c['floor']['q_turn_rate']:.4g})")
     th = stats["truth_heading"]
-    print(f"prior: std position={c['prior_position_std']:.4g} m speed="
-          f"{c['prior_speed_std']:.4g} m/s heading="
-          f"{c['prior_heading_std']:.4g} rad (course - heading: rms "
+    print(f"prior: std position={c['prior_position_std']:.4g} m"
+          + floor_note(c, "prior_position_std", 4) + " speed="
+          f"{c['prior_speed_std']:.4g} m/s"
+          + floor_note(c, "prior_speed_std", 4) + " heading="
+          f"{c['prior_heading_std']:.4g} rad"
+          + floor_note(c, "prior_heading_std", 4) + " (course - heading: rms "
           + (f"{th['rms']:.4g}, robust_std {th['robust_std']:.4g}, mean "
              f"{th['mean']:+.4g}" if th["rms"] else "n/a")
           + f") turn_rate={c['prior_turn_rate_std']:.4g} rad/s"
+          + floor_note(c, "prior_turn_rate_std", 4)
           + ("" if heading_scale else "; heading scale not estimated"))
+    priors = [("range_bias", "range_bias_prior", "m"),
+              ("range_scale", "range_scale_prior", ""),
+              ("wheel_scale", "wheel_scale_prior", ""),
+              ("heading_bias", "heading_bias_prior", "rad/s")]
+    if heading_scale:
+        priors.append(("heading_scale", "heading_scale_prior", ""))
+    print("calibration prior_std: " + " ".join(
+        f"{label}={c[name]:.4g}" + (f" {unit}" if unit else "")
+        + floor_note(c, name, 4) for label, name, unit in priors))
+    floors = [name for name in c["floor"] if floor_note(c, name)
+              and (heading_scale or name != "heading_scale_prior")]
+    print("floors applied: " + (", ".join(floors) if floors else "none"))
+    keep, threshold = calibration_truth_rows(stats["truth_rows"])
+    print(f"truth: truth.csv t,x1,x2 (to calibrate with) has {int(keep.sum())}"
+          f" of {len(keep)} rows, the positions where the truth moves faster "
+          f"than {threshold:.3g} m/s, and its first and last; truth_pose.csv "
+          "t,x1,x2,x4 (to evaluate with) has every row and the truth's "
+          "heading")
     if dropped:
         print(f"log: dropped {dropped} rows before the truth's first time")
 
@@ -951,6 +1175,7 @@ def main(argv=None):
         files = {
             "log.csv": log_text,
             "truth.csv": render_truth(data),
+            "truth_pose.csv": render_truth_pose(data),
             "setup.yaml": render_setup(data, stats, c, True,
                                        args.heading_scale),
             "setup_nominal.yaml": render_setup(data, stats, c, False,
