@@ -7,6 +7,7 @@
 
 #include "Eigen/Cholesky"
 #include "Eigen/LU"
+#include "factors/state_types.h"
 #include "glog/logging.h"
 
 namespace fgs {
@@ -97,11 +98,13 @@ const UnitWeights& Weights(const double* nodes) {
 
 }  // namespace
 
-CtMotionFactor::CtMotionFactor(double dt, double q_speed, double q_turn_rate)
-    : dt_(dt) {
+CtMotionFactor::CtMotionFactor(double dt, double q_speed, double q_turn_rate,
+                               const Whitening* whitening)
+    : dt_(dt), whitening_(whitening) {
   CHECK_GT(dt, 0.0);
   CHECK_GT(q_speed, 0.0);
   CHECK_GT(q_turn_rate, 0.0);
+  CHECK(whitening != nullptr);
   // 5-point Gauss-Legendre on [0, 1].
   const double x[kNodes] = {-0.9061798459386640, -0.5384693101056831, 0.0,
                             0.5384693101056831, 0.9061798459386640};
@@ -122,6 +125,71 @@ CtMotionFactor::CtMotionFactor(double dt, double q_speed, double q_turn_rate)
   cov << dt * dt * dt / 3.0, dt * dt / 2.0, dt * dt / 2.0, dt;
   cov *= q_turn_rate;
   turn_sqrt_info_ = cov.inverse().llt().matrixU();
+}
+
+bool CtMotionFactor::PositionSqrtInformation(const double* xa,
+                                             const double* xb,
+                                             Eigen::Matrix2d* l) const {
+  double dp[2], node_v[kNodes], node_cos[kNodes], node_sin[kNodes];
+  MeanDisplacement<double>(xa, xb, dp, node_v, node_cos, node_sin);
+  const double phi_b = xa[3] + xa[4] * dt_ + WrapAngle(xb[3] - xa[3] - xa[4] * dt_);
+  // Mid-interval heading of the Hermite mean: phi(dt/2).
+  const double phi_mid = 0.5 * (xa[3] + phi_b) + dt_ / 8.0 * (xa[4] - xb[4]);
+  const double c = std::cos(phi_mid), s = std::sin(phi_mid);
+  // C in the mid-heading axes: u_k = [cos d_k, sin d_k], n_k = [-sin d_k,
+  // cos d_k], d_k = phibar(s_k) - phi_mid. With a = cos d, b = sin d and
+  // va = vbar a, vb = vbar b at the nodes:
+  //   c_aa = a.Wu a + vb.Wh vb + b.Wp b
+  //   c_al = a.Wu b - vb.Wh va - b.Wp a
+  //   c_ll = b.Wu b + va.Wh va + a.Wp a
+  Eigen::Matrix<double, kNodes, 1> a, b, va, vb;
+  for (int k = 0; k < kNodes; ++k) {
+    a[k] = node_cos[k] * c + node_sin[k] * s;
+    b[k] = node_sin[k] * c - node_cos[k] * s;
+    va[k] = node_v[k] * a[k];
+    vb[k] = node_v[k] * b[k];
+  }
+  const double c_aa = a.dot(speed_weight_ * a) + vb.dot(heading_weight_ * vb) +
+                      b.dot(product_weight_ * b);
+  const double c_al = a.dot(speed_weight_ * b) - vb.dot(heading_weight_ * va) -
+                      b.dot(product_weight_ * a);
+  const double c_ll = b.dot(speed_weight_ * b) + va.dot(heading_weight_ * va) +
+                      a.dot(product_weight_ * a);
+  // e_axes = M e_world, M = [[c, s], [-s, c]]: C_world = M^T C_axes M.
+  Eigen::Matrix2d m, axes;
+  m << c, s, -s, c;
+  axes << c_aa, c_al, c_al, c_ll;
+  const Eigen::Matrix2d world = m.transpose() * axes * m;
+  if (!world.allFinite()) return false;
+  Eigen::LLT<Eigen::Matrix2d> llt(world.inverse());
+  if (llt.info() != Eigen::Success || !world.inverse().allFinite()) return false;
+  *l = llt.matrixU();
+  return l->allFinite();
+}
+
+CtMotionCost::CtMotionCost(double dt, double q_speed, double q_turn_rate)
+    : whitening_(std::make_unique<CtMotionFactor::Whitening>()) {
+  auto* factor =
+      new CtMotionFactor(dt, q_speed, q_turn_rate, whitening_.get());
+  factor_ = factor;
+  autodiff_ = std::make_unique<
+      ceres::AutoDiffCostFunction<CtMotionFactor, 5, 5, 5>>(factor);
+  set_num_residuals(5);
+  mutable_parameter_block_sizes()->assign({5, 5});
+}
+
+bool CtMotionCost::SetNoiseReference(double const* const* parameters) {
+  Eigen::Matrix2d l;
+  if (!factor_->PositionSqrtInformation(parameters[0], parameters[1], &l)) {
+    return false;
+  }
+  whitening_->sqrt_information = l;
+  whitening_->held = true;
+  return true;
+}
+
+ceres::CostFunction* CtState::CreateMotionCost(double dt, const double* noise) {
+  return new CtMotionCost(dt, noise[0], noise[1]);
 }
 
 }  // namespace fgs

@@ -43,47 +43,90 @@
 //    axes. The product term keeps C positive definite at rest; the rotation
 //    of u along a turning mean path carries the speed bridge into the
 //    lateral axis, which at rest is the larger part of the lateral spread
-//    (tests/motion_factor_test.cc: with the straight-path variance alone the
-//    whitened lateral residual had variance 2.8 at rest, 41 turning at
-//    rest and 2.4 in a fast turn; docs/factors.md). e_p is resolved into
-//    the axes of the mean heading at mid-interval, [along, lateral], and
-//    whitened by the upper-triangular L with L^T L = C^-1 (C in those axes).
+//    (docs/factors.md). C is computed in the axes of the mean heading at
+//    mid-interval, [along, lateral], and turned into world axes; e_p is
+//    whitened by the upper-triangular L with L^T L = C^-1.
+//
+// C depends on the state (through vbar and phibar). It is held at a
+// reference point (state_dependent_noise.h): the solver sets it at the
+// linearisation point, so that C is a constant of each solve and no
+// estimate can lower its cost by inflating C. Without a reference, C is
+// taken at the point of evaluation, without its derivative.
 //
 // Neglected: the second-order mean shift E[cos B_phi] - 1 and the
-// non-Gaussian part of the product term. C depends on the state (through
-// vbar and phibar); the factor whitens with it but, as usual for least
-// squares, without the log det C term of the negative log-density.
-// docs/factors.md gives the derivation.
+// non-Gaussian part of the product term. docs/factors.md gives the
+// derivation.
 
 #ifndef FGS_FACTORS_CT_MOTION_FACTOR_H_
 #define FGS_FACTORS_CT_MOTION_FACTOR_H_
 
 #include <cmath>
+#include <memory>
 
 #include "Eigen/Core"
 #include "ceres/autodiff_cost_function.h"
 #include "factors/angles.h"
+#include "factors/state_dependent_noise.h"
 
 namespace fgs {
 
+// The residual functor (automatic differentiation runs through the mean
+// path only; the position whitening is a constant of each evaluation).
 class CtMotionFactor {
  public:
-  CtMotionFactor(double dt, double q_speed, double q_turn_rate);
+  static constexpr int kNodes = 5;
+  using NodeMatrix = Eigen::Matrix<double, kNodes, kNodes>;
+
+  // The position whitening, world axes: held (at a reference) or not.
+  struct Whitening {
+    bool held = false;
+    Eigen::Matrix2d sqrt_information = Eigen::Matrix2d::Identity();
+  };
+
+  CtMotionFactor(double dt, double q_speed, double q_turn_rate,
+                 const Whitening* whitening);
 
   template <typename T>
   bool operator()(const T* xa, const T* xb, T* residual) const {
-    using std::cos;
-    using std::sin;
-    using std::sqrt;
     const T dv = xb[2] - xa[2];
     const T dphi = WrapAngle(xb[3] - xa[3] - xa[4] * T(dt_));
     const T domega = xb[4] - xa[4];
-    // The end heading on the same branch as phi_a.
-    const T phi_b = xa[3] + xa[4] * T(dt_) + dphi;
+    T dp[2];
+    MeanDisplacement<T>(xa, xb, dp, nullptr, nullptr, nullptr);
+    const T e1 = xb[0] - xa[0] - dp[0];
+    const T e2 = xb[1] - xa[1] - dp[1];
+    Eigen::Matrix2d l = whitening_->sqrt_information;
+    if (!whitening_->held) {
+      const double a[5] = {ScalarPart(xa[0]), ScalarPart(xa[1]),
+                           ScalarPart(xa[2]), ScalarPart(xa[3]),
+                           ScalarPart(xa[4])};
+      const double b[5] = {ScalarPart(xb[0]), ScalarPart(xb[1]),
+                           ScalarPart(xb[2]), ScalarPart(xb[3]),
+                           ScalarPart(xb[4])};
+      if (!PositionSqrtInformation(a, b, &l)) return false;
+    }
+    residual[0] = T(l(0, 0)) * e1 + T(l(0, 1)) * e2;
+    residual[1] = T(l(1, 1)) * e2;
+    residual[2] = dv * T(1.0 / speed_std_);
+    residual[3] =
+        T(turn_sqrt_info_(0, 0)) * dphi + T(turn_sqrt_info_(0, 1)) * domega;
+    residual[4] = T(turn_sqrt_info_(1, 1)) * domega;
+    return true;
+  }
 
-    // Mean path: v linear, phi the cubic Hermite on [0, dt].
-    T dp[2] = {T(0.0), T(0.0)};
-    T node_v[kNodes], node_cos[kNodes], node_sin[kNodes];
+  // The displacement along the mean path (speed linear, heading the cubic
+  // Hermite through phi_a, omega_a, phi_b, omega_b on the branch of phi_a),
+  // and optionally the speed and the heading's cosine and sine at the nodes.
+  template <typename T>
+  void MeanDisplacement(const T* xa, const T* xb, T* dp, T* node_v,
+                        T* node_cos, T* node_sin) const {
+    using std::cos;
+    using std::sin;
+    const T dv = xb[2] - xa[2];
+    const T phi_b = xa[3] + xa[4] * T(dt_) +
+                    WrapAngle(xb[3] - xa[3] - xa[4] * T(dt_));
+    dp[0] = T(0.0);
+    dp[1] = T(0.0);
     for (int k = 0; k < kNodes; ++k) {
       const double s = node_[k];  // fraction of the interval
       const double h00 = 2 * s * s * s - 3 * s * s + 1;
@@ -93,80 +136,58 @@ class CtMotionFactor {
       const T v = xa[2] + dv * T(s);
       const T phi = T(h00) * xa[3] + T(h10 * dt_) * xa[4] + T(h01) * phi_b +
                     T(h11 * dt_) * xb[4];
-      node_v[k] = v;
-      node_cos[k] = cos(phi);
-      node_sin[k] = sin(phi);
-      dp[0] += T(weight_[k] * dt_) * v * node_cos[k];
-      dp[1] += T(weight_[k] * dt_) * v * node_sin[k];
-    }
-    const T e1 = xb[0] - xa[0] - dp[0];
-    const T e2 = xb[1] - xa[1] - dp[1];
-    // Mid-interval heading of the Hermite mean: phi(dt/2).
-    const T phi_mid = T(0.5) * (xa[3] + phi_b) + T(dt_ / 8.0) * (xa[4] - xb[4]);
-    const T c = cos(phi_mid);
-    const T s = sin(phi_mid);
-    const T along = c * e1 + s * e2;
-    const T lateral = -s * e1 + c * e2;
-    // C in the mid-heading axes: u_k = [cos d_k, sin d_k], n_k = [-sin d_k,
-    // cos d_k], d_k = phibar(s_k) - phi_mid.
-    // With a = cos d, b = sin d and va = vbar a, vb = vbar b at the nodes:
-    //   c_aa = a.Wu a + vb.Wh vb + b.Wp b
-    //   c_al = a.Wu b - vb.Wh va - b.Wp a
-    //   c_ll = b.Wu b + va.Wh va + a.Wp a
-    T a[kNodes], b[kNodes], va[kNodes], vb[kNodes];
-    for (int k = 0; k < kNodes; ++k) {
-      a[k] = node_cos[k] * c + node_sin[k] * s;
-      b[k] = node_sin[k] * c - node_cos[k] * s;
-      va[k] = node_v[k] * a[k];
-      vb[k] = node_v[k] * b[k];
-    }
-    T c_aa(0.0), c_al(0.0), c_ll(0.0);
-    for (int k = 0; k < kNodes; ++k) {
-      T wu_a(0.0), wu_b(0.0), wh_va(0.0), wh_vb(0.0), wp_a(0.0), wp_b(0.0);
-      for (int l = 0; l < kNodes; ++l) {
-        wu_a += speed_weight_(k, l) * a[l];
-        wu_b += speed_weight_(k, l) * b[l];
-        wh_va += heading_weight_(k, l) * va[l];
-        wh_vb += heading_weight_(k, l) * vb[l];
-        wp_a += product_weight_(k, l) * a[l];
-        wp_b += product_weight_(k, l) * b[l];
+      const T c = cos(phi), sn = sin(phi);
+      dp[0] += T(weight_[k] * dt_) * v * c;
+      dp[1] += T(weight_[k] * dt_) * v * sn;
+      if (node_v != nullptr) {
+        node_v[k] = v;
+        node_cos[k] = c;
+        node_sin[k] = sn;
       }
-      c_aa += a[k] * wu_a + vb[k] * wh_vb + b[k] * wp_b;
-      c_al += a[k] * wu_b - vb[k] * wh_va - b[k] * wp_a;
-      c_ll += b[k] * wu_b + va[k] * wh_va + a[k] * wp_a;
     }
-    // L^T L = C^-1, L upper: lateral / sqrt(c_ll), and along given lateral.
-    const T lateral_std = sqrt(c_ll);
-    const T gain = c_al / c_ll;
-    const T along_given_lateral_std = sqrt(c_aa - gain * c_al);
-
-    residual[0] = (along - gain * lateral) / along_given_lateral_std;
-    residual[1] = lateral / lateral_std;
-    residual[2] = dv * T(1.0 / speed_std_);
-    residual[3] =
-        T(turn_sqrt_info_(0, 0)) * dphi + T(turn_sqrt_info_(0, 1)) * domega;
-    residual[4] = T(turn_sqrt_info_(1, 1)) * domega;
-    return true;
   }
 
-  static ceres::CostFunction* Create(double dt, double q_speed,
-                                     double q_turn_rate) {
-    return new ceres::AutoDiffCostFunction<CtMotionFactor, 5, 5, 5>(
-        new CtMotionFactor(dt, q_speed, q_turn_rate));
-  }
+  // The upper-triangular L, L^T L = C^-1, of the position residual's
+  // covariance C at the states xa, xb (world axes). False if C is not
+  // positive definite there (a state that is not finite).
+  bool PositionSqrtInformation(const double* xa, const double* xb,
+                               Eigen::Matrix2d* l) const;
+
+  double dt() const { return dt_; }
 
  private:
-  static constexpr int kNodes = 5;
   double node_[kNodes];
   double weight_[kNodes];
   double dt_;
   double speed_std_;
   // W_kl of the three terms of C, with their factors q_v dt^3,
   // q_omega dt^5 and q_v q_omega dt^6.
-  Eigen::Matrix<double, kNodes, kNodes> speed_weight_;
-  Eigen::Matrix<double, kNodes, kNodes> heading_weight_;
-  Eigen::Matrix<double, kNodes, kNodes> product_weight_;
+  NodeMatrix speed_weight_;
+  NodeMatrix heading_weight_;
+  NodeMatrix product_weight_;
   Eigen::Matrix2d turn_sqrt_info_;
+  const Whitening* whitening_;
+};
+
+// The ct motion cost: the functor above with its whitening held at a
+// reference point (StateDependentNoise). Blocks: x_a, x_b.
+class CtMotionCost final : public ceres::CostFunction,
+                           public StateDependentNoise {
+ public:
+  CtMotionCost(double dt, double q_speed, double q_turn_rate);
+
+  bool Evaluate(double const* const* parameters, double* residuals,
+                double** jacobians) const override {
+    return autodiff_->Evaluate(parameters, residuals, jacobians);
+  }
+  bool SetNoiseReference(double const* const* parameters) override;
+
+  const CtMotionFactor& factor() const { return *factor_; }
+
+ private:
+  std::unique_ptr<CtMotionFactor::Whitening> whitening_;
+  const CtMotionFactor* factor_;  // owned by autodiff_
+  std::unique_ptr<ceres::CostFunction> autodiff_;
 };
 
 }  // namespace fgs

@@ -1,6 +1,7 @@
 #include "factors/cv_motion_factor.h"
 
 #include "Eigen/Cholesky"
+#include "factors/state_types.h"
 #include "glog/logging.h"
 
 namespace fgs {
@@ -34,6 +35,10 @@ Eigen::Matrix4d CvMotionFactor::ProcessNoise(double dt, double q) {
     m(i + 2, i + 2) = q * dt;
   }
   return m;
+}
+
+ceres::CostFunction* CvState::CreateMotionCost(double dt, const double* noise) {
+  return CvMotionFactor::Create(dt, noise[0]);
 }
 
 }  // namespace fgs

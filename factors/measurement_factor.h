@@ -8,7 +8,13 @@
 //
 // with w = 1, or w = dt for the integrated types, whose offset is a rate.
 // s is the sensor's bias (a constant parameter, or the random-walk bias state
-// at the row's time) and k its scale error; either may be absent.
+// at the row's time) and k its scale error; either may be absent. A scale
+// with 1 + k <= 0 is impossible: the cost cannot be evaluated there, so no
+// solver step can take it there.
+//
+// A row tied to a state a little earlier or later (SensorContext::offset)
+// is predicted from the state moved to the row's time by the motion model's
+// mean: h(f(x, offset)).
 //
 // Parameter blocks, in order: the model's states (x_a, x_b for two-state
 // models), then the bias if present, then the scale if present.
@@ -40,11 +46,22 @@ class MeasurementFactor {
 
   template <typename T>
   bool Evaluate(const T* const* parameters, T* residual) const {
+    constexpr int kStates = Model::kNumStates;
+    T moved[kStates][State::kDim];
+    const T* states[kStates];
+    for (int i = 0; i < kStates; ++i) {
+      states[i] = parameters[i];
+      if (context_.offset[i] != 0.0) {
+        State::Propagate(parameters[i], context_.offset[i], moved[i]);
+        states[i] = moved[i];
+      }
+    }
     T h[kDim];
-    Model::template Predict<State>(parameters, context_, h);
-    int next = Model::kNumStates;
+    Model::template Predict<State>(states, context_, h);
+    int next = kStates;
     const T* bias = has_bias_ ? parameters[next++] : nullptr;
     const T scale = has_scale_ ? T(1.0) + parameters[next][0] : T(1.0);
+    if (!(ScalarPart(scale) > 0.0)) return false;
     const double bias_weight = Model::kIntegrated ? context_.dt : 1.0;
     T e[kDim];
     for (int i = 0; i < kDim; ++i) {

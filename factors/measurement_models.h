@@ -8,11 +8,23 @@
 //   kNeedsHeading  true if h reads the heading or turn rate (ct states only)
 //   kAllowsScale   true if a scale error y = (1 + k) h(x) + s may be set
 //   kIntegrated    true if the bias is a rate: y = (1 + k) h + s dt
+//   kObserves      what a row's value follows of the state (its position,
+//                  velocity, heading or turn rate), for how far in time a
+//                  row may share a state (problems/factor_graph.h); kOther
+//                  for a value whose error in metres is not known (bearing)
+//   kIntegral      what an integrated type integrates over its interval
+//                  (the simulator integrates it exactly; for the speed the
+//                  speed bridge's spread q dt^3 / 12 joins the variance)
 //   kIsAngle[i]    true if component i is an angle (its residual is wrapped)
+//   InvertPosition(y, context, p)
+//                  optional: the position a row gives on its own (y with its
+//                  bias and scale removed), for the filter's start
 //   Predict<State>(x, context, h)
 //                  x[0] the state at the row's time, or for two-state models
 //                  x[0] the state at this sensor's previous row and x[1] the
-//                  state at this row.
+//                  state at this row (each already moved to the row's own
+//                  time when the row shares a state a little apart: see
+//                  SensorContext::offset).
 //
 // Bias, scale, whitening, angle wrapping and the Ceres plumbing are added by
 // the one generic MeasurementFactor (measurement_factor.h); adding a sensor
@@ -24,15 +36,21 @@
 #include <cmath>
 
 #include "factors/angles.h"
+#include "factors/observables.h"
 #include "factors/state_types.h"
 
 namespace fgs {
 
 // What a model may need besides the state: the sensor's known position and,
-// for two-state models, the length of the interval.
+// for two-state models, the length of the interval. offset[i] is the row's
+// (or the interval start's) time minus the time of the state it is tied to:
+// rows closer than the graph's time resolution to a state share it, and are
+// predicted from it by the motion model's mean over the offset.
+
 struct SensorContext {
   double position[2] = {0.0, 0.0};
   double dt = 0.0;
+  double offset[2] = {0.0, 0.0};
 };
 
 // atan2 with a finite derivative everywhere: at d = 0 the bearing is
@@ -52,11 +70,19 @@ struct GnssPositionModel {
   static constexpr bool kNeedsHeading = false;
   static constexpr bool kAllowsScale = false;
   static constexpr bool kIntegrated = false;
+  static constexpr Integral kIntegral = Integral::kNone;
+  static constexpr Observes kObserves = Observes::kPosition;
   static constexpr bool kIsAngle[kDim] = {false, false};
   template <class State, typename T>
   static void Predict(const T* const* x, const SensorContext&, T* h) {
     h[0] = x[0][0];
     h[1] = x[0][1];
+  }
+  static bool InvertPosition(const double* y, const SensorContext&,
+                             double* p) {
+    p[0] = y[0];
+    p[1] = y[1];
+    return true;
   }
 };
 
@@ -68,6 +94,8 @@ struct YawRateModel {
   static constexpr bool kNeedsHeading = true;
   static constexpr bool kAllowsScale = true;
   static constexpr bool kIntegrated = false;
+  static constexpr Integral kIntegral = Integral::kNone;
+  static constexpr Observes kObserves = Observes::kTurnRate;
   static constexpr bool kIsAngle[kDim] = {false};
   template <class State, typename T>
   static void Predict(const T* const* x, const SensorContext&, T* h) {
@@ -84,6 +112,8 @@ struct RangeBearingModel {
   static constexpr bool kNeedsHeading = false;
   static constexpr bool kAllowsScale = false;
   static constexpr bool kIntegrated = false;
+  static constexpr Integral kIntegral = Integral::kNone;
+  static constexpr Observes kObserves = Observes::kOther;
   static constexpr bool kIsAngle[kDim] = {false, true};
   template <class State, typename T>
   static void Predict(const T* const* x, const SensorContext& c, T* h) {
@@ -91,6 +121,13 @@ struct RangeBearingModel {
     const T d2 = x[0][1] - T(c.position[1]);
     h[0] = SafeHypot(d1, d2);
     h[1] = SafeAtan2(d2, d1);
+  }
+  static bool InvertPosition(const double* y, const SensorContext& c,
+                             double* p) {
+    if (!(y[0] >= 0.0)) return false;
+    p[0] = c.position[0] + y[0] * std::cos(y[1]);
+    p[1] = c.position[1] + y[0] * std::sin(y[1]);
+    return true;
   }
 };
 
@@ -102,6 +139,8 @@ struct RangeModel {
   static constexpr bool kNeedsHeading = false;
   static constexpr bool kAllowsScale = true;
   static constexpr bool kIntegrated = false;
+  static constexpr Integral kIntegral = Integral::kNone;
+  static constexpr Observes kObserves = Observes::kPosition;
   static constexpr bool kIsAngle[kDim] = {false};
   template <class State, typename T>
   static void Predict(const T* const* x, const SensorContext& c, T* h) {
@@ -117,6 +156,8 @@ struct BearingModel {
   static constexpr bool kNeedsHeading = false;
   static constexpr bool kAllowsScale = false;
   static constexpr bool kIntegrated = false;
+  static constexpr Integral kIntegral = Integral::kNone;
+  static constexpr Observes kObserves = Observes::kOther;
   static constexpr bool kIsAngle[kDim] = {true};
   template <class State, typename T>
   static void Predict(const T* const* x, const SensorContext& c, T* h) {
@@ -132,6 +173,8 @@ struct SpeedModel {
   static constexpr bool kNeedsHeading = false;
   static constexpr bool kAllowsScale = true;
   static constexpr bool kIntegrated = false;
+  static constexpr Integral kIntegral = Integral::kNone;
+  static constexpr Observes kObserves = Observes::kVelocity;
   static constexpr bool kIsAngle[kDim] = {false};
   template <class State, typename T>
   static void Predict(const T* const* x, const SensorContext&, T* h) {
@@ -145,7 +188,7 @@ struct SpeedModel {
 // Under both motion models the speed is driven by white noise, so given the
 // end points its mean path is the straight line between them (a Brownian
 // bridge) and this is the exact conditional mean. The bridge's spread adds
-// q dt^3 / 12 to the measurement variance (see graph_builder.cc).
+// q dt^3 / 12 to the measurement variance (problems/factor_graph.cc).
 struct DistanceModel {
   static constexpr const char* kName = "distance";
   static constexpr int kDim = 1;
@@ -153,6 +196,8 @@ struct DistanceModel {
   static constexpr bool kNeedsHeading = false;
   static constexpr bool kAllowsScale = true;
   static constexpr bool kIntegrated = true;
+  static constexpr Integral kIntegral = Integral::kSpeed;
+  static constexpr Observes kObserves = Observes::kVelocity;
   static constexpr bool kIsAngle[kDim] = {false};
   template <class State, typename T>
   static void Predict(const T* const* x, const SensorContext& c, T* h) {
@@ -169,6 +214,8 @@ struct HeadingChangeModel {
   static constexpr bool kNeedsHeading = true;
   static constexpr bool kAllowsScale = true;
   static constexpr bool kIntegrated = true;
+  static constexpr Integral kIntegral = Integral::kTurnRate;
+  static constexpr Observes kObserves = Observes::kHeading;
   static constexpr bool kIsAngle[kDim] = {true};
   template <class State, typename T>
   static void Predict(const T* const* x, const SensorContext&, T* h) {

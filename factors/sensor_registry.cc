@@ -1,53 +1,57 @@
 #include "factors/sensor_registry.h"
 
+#include <type_traits>
+
 #include "factors/measurement_factor.h"
 #include "glog/logging.h"
 
 namespace fgs {
 namespace {
 
-template <class Model, class State>
-ceres::CostFunction* CreateFor(const double* y,
-                               const Eigen::MatrixXd& sqrt_info,
-                               const SensorContext& context, bool has_bias,
-                               bool has_scale) {
-  using Factor = MeasurementFactor<Model, State>;
-  const typename Factor::Vector yv(y);
-  return Factor::Create(yv, sqrt_info, context, has_bias, has_scale);
-}
-
 template <class Model>
-ceres::CostFunction* Create(StateType state, const double* y,
+ceres::CostFunction* Create(int state, const double* y,
                             const Eigen::MatrixXd& sqrt_info,
                             const SensorContext& context, bool has_bias,
                             bool has_scale) {
   CHECK_EQ(sqrt_info.rows(), Model::kDim);
   CHECK(!has_scale || Model::kAllowsScale);
-  if (state == StateType::kCt) {
-    return CreateFor<Model, CtState>(y, sqrt_info, context, has_bias,
-                                     has_scale);
-  }
-  if constexpr (!Model::kNeedsHeading) {
-    return CreateFor<Model, CvState>(y, sqrt_info, context, has_bias,
-                                     has_scale);
-  }
-  LOG(FATAL) << Model::kName << " is not valid for cv states";
-  return nullptr;
+  return VisitStateType(state, [&](auto s) -> ceres::CostFunction* {
+    using State = decltype(s);
+    if constexpr (Model::kNeedsHeading && !State::kHasHeading) {
+      LOG(FATAL) << Model::kName << " is not valid for " << State::kName
+                 << " states";
+      return nullptr;
+    } else {
+      using Factor = MeasurementFactor<Model, State>;
+      const typename Factor::Vector yv(y);
+      return Factor::Create(yv, sqrt_info, context, has_bias, has_scale);
+    }
+  });
 }
 
 template <class Model>
-void Predict(StateType state, const double* const* x,
-             const SensorContext& context, double* h) {
-  if (state == StateType::kCt) {
-    Model::template Predict<CtState>(x, context, h);
-    return;
-  }
-  if constexpr (!Model::kNeedsHeading) {
-    Model::template Predict<CvState>(x, context, h);
-    return;
-  }
-  LOG(FATAL) << Model::kName << " is not valid for cv states";
+void Predict(int state, const double* const* x, const SensorContext& context,
+             double* h) {
+  VisitStateType(state, [&](auto s) {
+    using State = decltype(s);
+    if constexpr (Model::kNeedsHeading && !State::kHasHeading) {
+      LOG(FATAL) << Model::kName << " is not valid for " << State::kName
+                 << " states";
+    } else {
+      Model::template Predict<State>(x, context, h);
+    }
+  });
 }
+
+// Model::InvertPosition, where the model has one.
+template <class Model, class = void>
+struct Inversion {
+  static constexpr SensorTypeInfo::InvertFn kFn = nullptr;
+};
+template <class Model>
+struct Inversion<Model, std::void_t<decltype(&Model::InvertPosition)>> {
+  static constexpr SensorTypeInfo::InvertFn kFn = &Model::InvertPosition;
+};
 
 template <class Model>
 SensorTypeInfo Entry() {
@@ -58,11 +62,14 @@ SensorTypeInfo Entry() {
   info.needs_heading = Model::kNeedsHeading;
   info.allows_scale = Model::kAllowsScale;
   info.integrated = Model::kIntegrated;
+  info.integral = Model::kIntegral;
+  info.observes = Model::kObserves;
   for (int i = 0; i < 2; ++i) {
     info.is_angle[i] = i < Model::kDim && Model::kIsAngle[i];
   }
   info.create = &Create<Model>;
   info.predict = &Predict<Model>;
+  info.invert_position = Inversion<Model>::kFn;
   return info;
 }
 

@@ -10,18 +10,24 @@
 #include "Eigen/Core"
 #include "ceres/cost_function.h"
 #include "factors/measurement_models.h"
-#include "factors/state_types.h"
+#include "factors/motion_registry.h"
 
 namespace fgs {
 
 struct SensorTypeInfo {
-  using CreateFn = ceres::CostFunction* (*)(StateType state, const double* y,
+  // The cost of one row, for states of the model with registry index
+  // `state` (MotionModelInfo::index); the caller owns it.
+  using CreateFn = ceres::CostFunction* (*)(int state, const double* y,
                                             const Eigen::MatrixXd& sqrt_info,
                                             const SensorContext& context,
                                             bool has_bias, bool has_scale);
   // h(x) in doubles; x as in the model's Predict.
-  using PredictFn = void (*)(StateType state, const double* const* x,
+  using PredictFn = void (*)(int state, const double* const* x,
                              const SensorContext& context, double* h);
+  // The position a row gives on its own, y with its bias and scale
+  // removed; null for types that give none.
+  using InvertFn = bool (*)(const double* y, const SensorContext& context,
+                            double* p);
 
   const char* name;
   int dim;
@@ -29,12 +35,15 @@ struct SensorTypeInfo {
   bool needs_heading;
   bool allows_scale;
   bool integrated;
+  Integral integral;
+  Observes observes;
   bool is_angle[2];
   CreateFn create;
   PredictFn predict;
+  InvertFn invert_position;
 
-  bool ValidFor(StateType state) const {
-    return !needs_heading || state == StateType::kCt;
+  bool ValidFor(const MotionModelInfo& state) const {
+    return !needs_heading || state.has_heading;
   }
 };
 

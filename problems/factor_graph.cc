@@ -1,44 +1,128 @@
 #include "problems/factor_graph.h"
 
 #include <algorithm>
+#include <cmath>
+#include <iterator>
+#include <set>
 
 #include "ceres/loss_function.h"
-#include "factors/ct_motion_factor.h"
-#include "factors/cv_motion_factor.h"
 #include "factors/linear_factor.h"
 #include "factors/whitening.h"
 #include "glog/logging.h"
-#include "problems/output_file.h"
 
 namespace fgs {
 namespace {
 
-std::vector<bool> StateAngleMask(StateType type) {
-  std::vector<bool> mask(StateDim(type));
-  for (int i = 0; i < StateDim(type); ++i) mask[i] = StateIsAngle(type, i);
+uint32_t Mask(const MotionModelInfo& motion) {
+  uint32_t mask = 0;
+  for (int i = 0; i < motion.dim; ++i) {
+    if (motion.IsAngle(i)) mask |= 1u << i;
+  }
   return mask;
 }
 
 }  // namespace
 
-ceres::Problem::Options FactorGraphProblemOptions() {
-  ceres::Problem::Options options;
-  options.cost_function_ownership = ceres::TAKE_OWNERSHIP;
-  options.loss_function_ownership = ceres::TAKE_OWNERSHIP;
-  // Blocks and costs are made here, consistently; the checks cost time on
-  // large logs and guard only against programming errors.
-  options.disable_all_safety_checks = true;
-  return options;
+double ShareTolerance(const Setup& setup, const SensorSpec& sensor) {
+  const double floor = setup.time_resolution;
+  const MotionModelInfo& motion = *setup.motion;
+  const Observes what = sensor.type->observes;
+  if (!motion.share_nearby_rows || what == Observes::kOther) return floor;
+  const double allowed =
+      kShareNoiseFraction * std::sqrt(sensor.R.diagonal().minCoeff());
+  auto process = [&](double dt) {
+    return motion.process_std(setup.motion_noise.data(), what, dt);
+  };
+  if (!(process(floor) < allowed)) return floor;
+  if (process(kMaxShareTolerance) <= allowed) return kMaxShareTolerance;
+  double lo = floor, hi = kMaxShareTolerance;  // process(lo) < allowed
+  for (int it = 0; it < 60; ++it) {
+    const double mid = std::sqrt(lo * hi);
+    (process(mid) <= allowed ? lo : hi) = mid;
+  }
+  return lo;
 }
 
-FactorGraph::FactorGraph()
-    : problem(std::make_unique<ceres::Problem>(FactorGraphProblemOptions())) {}
+namespace {
+
+// The state times, and each row's state (file header): the prior's time and
+// the extra times are states; then the rows whose tolerance is the time
+// resolution: a row within it of one of those shares it, the others start
+// a state at their time unless they lie within it after the last row that
+// did; then the rows of each larger tolerance, in ascending order: a row
+// within its tolerance of a state shares the nearest, else it starts one.
+void ChooseStates(const Setup& setup, const std::vector<Measurement>& rows,
+                  std::vector<double> extra, std::vector<double>* times,
+                  std::vector<int>* row_state) {
+  const double resolution = setup.time_resolution;
+  std::vector<double> tolerance(setup.sensors.size());
+  for (size_t s = 0; s < setup.sensors.size(); ++s) {
+    tolerance[s] = ShareTolerance(setup, setup.sensors[s]);
+  }
+  std::vector<double> anchors(1, setup.prior_t);
+  std::sort(extra.begin(), extra.end());
+  for (double t : extra) {
+    if (t - anchors.back() > resolution) anchors.push_back(t);
+  }
+  std::vector<double> row_time(rows.size());
+  std::vector<double> made;  // states started by rows
+  std::vector<size_t> later;  // rows of larger tolerances
+  for (size_t i = 0; i < rows.size(); ++i) {
+    if (tolerance[rows[i].sensor] > resolution) {
+      later.push_back(i);
+      continue;
+    }
+    const double t = rows[i].t;
+    auto it = std::lower_bound(anchors.begin(), anchors.end(), t);
+    double nearest = it == anchors.end() ? anchors.back() : *it;
+    if (it != anchors.begin() && std::abs(*(it - 1) - t) < std::abs(nearest - t))
+      nearest = *(it - 1);
+    if (std::abs(nearest - t) <= resolution) {
+      row_time[i] = nearest;
+    } else if (!made.empty() && t - made.back() <= resolution) {
+      row_time[i] = made.back();
+    } else {
+      made.push_back(t);
+      row_time[i] = t;
+    }
+  }
+  std::set<double> states(anchors.begin(), anchors.end());
+  states.insert(made.begin(), made.end());
+  std::stable_sort(later.begin(), later.end(), [&](size_t a, size_t b) {
+    return tolerance[rows[a].sensor] < tolerance[rows[b].sensor];
+  });
+  for (size_t i : later) {
+    const double t = rows[i].t;
+    auto it = states.lower_bound(t);
+    double nearest = it == states.end() ? *states.rbegin() : *it;
+    if (it != states.begin() && std::abs(*std::prev(it) - t) < std::abs(nearest - t)) {
+      nearest = *std::prev(it);
+    }
+    if (std::abs(nearest - t) <= tolerance[rows[i].sensor]) {
+      row_time[i] = nearest;
+    } else {
+      states.insert(t);
+      row_time[i] = t;
+    }
+  }
+  times->assign(states.begin(), states.end());
+  row_state->resize(rows.size());
+  for (size_t i = 0; i < rows.size(); ++i) {
+    (*row_state)[i] = static_cast<int>(
+        std::lower_bound(times->begin(), times->end(), row_time[i]) -
+        times->begin());
+  }
+}
+
+}  // namespace
+
+FactorGraph::FactorGraph() = default;
 
 SharedParameters::SharedParameters(const Setup& setup)
     : bias(setup.sensors.size()),
       scale(setup.sensors.size(), 0.0),
-      bias_added(setup.sensors.size(), false),
-      scale_added(setup.sensors.size(), false) {
+      bias_block(setup.sensors.size(), -1),
+      scale_block(setup.sensors.size(), -1) {
   for (size_t s = 0; s < setup.sensors.size(); ++s) {
     const SensorSpec& spec = setup.sensors[s];
     if (spec.bias.model == ParameterModel::kConstant) {
@@ -49,57 +133,65 @@ SharedParameters::SharedParameters(const Setup& setup)
   }
 }
 
-std::vector<FactorGraph::Block> FactorGraph::OrderedBlocks(
-    bool include_constants) const {
-  std::vector<Block> blocks;
+std::vector<int> FactorGraph::OrderedBlocks(bool include_constants) const {
+  std::vector<int> blocks;
   blocks.reserve(times.size() + 4);
-  // Random-walk bias blocks, bucketed by the state they sit at.
-  std::vector<std::vector<Block>> walks(times.size());
-  std::vector<Block> constants;
-  for (size_t s = 0; s < sensors.size(); ++s) {
-    const SensorBlocks& b = sensors[s];
-    auto* self = const_cast<FactorGraph*>(this);
+  std::vector<std::vector<int>> walks(times.size());
+  std::vector<int> constants;
+  auto moves = [&](int b) {
+    return b >= 0 && problem->parameter(b).TangentSize() > 0;
+  };
+  for (const SensorBlocks& b : sensors) {
     if (b.bias_model == ParameterModel::kRandomWalk) {
       for (int j = 0; j < b.num_bias_blocks(); ++j) {
-        walks[b.bias_state[j]].push_back(
-            {self->sensors[s].bias(j), b.bias_dim,
-             "bias " + b.name + " at t=" + FormatDouble(b.bias_times[j])});
+        if (moves(b.bias_block[j])) {
+          walks[b.bias_state[j]].push_back(b.bias_block[j]);
+        }
       }
-    } else if (b.bias_model == ParameterModel::kConstant && b.bias_estimated &&
-               include_constants) {
-      constants.push_back(
-          {self->sensors[s].bias(0), b.bias_dim, "bias " + b.name});
+    } else if (b.bias_model == ParameterModel::kConstant &&
+               include_constants && b.num_bias_blocks() > 0 &&
+               moves(b.bias_block[0])) {
+      constants.push_back(b.bias_block[0]);
     }
-    if (b.has_scale && b.scale_estimated && include_constants) {
-      constants.push_back(
-          {self->sensors[s].scale_block(), 1, "scale " + b.name});
+    if (b.has_scale && include_constants && moves(b.scale_block)) {
+      constants.push_back(b.scale_block);
     }
   }
   for (size_t k = 0; k < times.size(); ++k) {
-    blocks.push_back({const_cast<double*>(state(static_cast<int>(k))), dim,
-                      "state at t=" + FormatDouble(times[k])});
-    for (Block& w : walks[k]) blocks.push_back(std::move(w));
+    if (moves(state_block[k])) blocks.push_back(state_block[k]);
+    blocks.insert(blocks.end(), walks[k].begin(), walks[k].end());
   }
-  for (Block& c : constants) blocks.push_back(std::move(c));
+  blocks.insert(blocks.end(), constants.begin(), constants.end());
   return blocks;
 }
 
 Eigen::MatrixXd MeasurementCovariance(const Setup& setup,
                                       const SensorSpec& sensor, double dt) {
   Eigen::MatrixXd R = sensor.R;
-  if (std::string(sensor.type->name) == "distance") {
+  if (sensor.type->integral == Integral::kSpeed) {
+    // The speed bridge's spread over the interval.
     R(0, 0) += setup.AlongTrackQ() * dt * dt * dt / 12.0;
   }
   return R;
 }
 
+uint32_t BiasAngleMask(const SensorSpec& sensor) {
+  uint32_t mask = 0;
+  if (sensor.type->integrated) return mask;  // a rate
+  for (int i = 0; i < sensor.type->dim; ++i) {
+    if (sensor.type->is_angle[i]) mask |= 1u << i;
+  }
+  return mask;
+}
+
 ceres::CostFunction* MakeMeasurementCost(const Setup& setup,
-                                         const Measurement& m, double dt) {
+                                         const Measurement& m, double dt,
+                                         const double offset[2]) {
   const SensorSpec& s = setup.sensors[m.sensor];
   // The square-root information depends on the row only through its
   // covariance (dt enters only for distance rows), so the last few are kept:
-  // a log's rows then cost no Cholesky factorisation each (half of building
-  // a graph). Equal covariances give the identical factor.
+  // a log's rows then cost no Cholesky factorisation each. Equal
+  // covariances give the identical factor.
   thread_local std::vector<std::pair<Eigen::MatrixXd, Eigen::MatrixXd>>
       sqrt_info_cache;
   const Eigen::MatrixXd cov = MeasurementCovariance(setup, s, dt);
@@ -119,18 +211,20 @@ ceres::CostFunction* MakeMeasurementCost(const Setup& setup,
     sqrt_info_cache.emplace_back(cov, std::move(l));
     cached = &sqrt_info_cache.back().second;
   }
-  const Eigen::MatrixXd& sqrt_info = *cached;
   SensorContext context;
   context.position[0] = s.position[0];
   context.position[1] = s.position[1];
   context.dt = dt;
-  return s.type->create(setup.state, m.y, sqrt_info, context, s.bias.enabled(),
-                        s.scale.enabled());
+  if (offset != nullptr) {
+    context.offset[0] = offset[0];
+    context.offset[1] = offset[1];
+  }
+  return s.type->create(setup.motion->index, m.y, *cached, context,
+                        s.bias.enabled(), s.scale.enabled());
 }
 
 ceres::CostFunction* MakeMotionCost(const Setup& setup, double dt) {
-  if (setup.state == StateType::kCv) return CvMotionFactor::Create(dt, setup.q);
-  return CtMotionFactor::Create(dt, setup.q_speed, setup.q_turn_rate);
+  return setup.motion->create_cost(dt, setup.motion_noise.data());
 }
 
 ceres::LossFunction* MakeLoss(const LossSpec& loss) {
@@ -149,74 +243,79 @@ Status BuildFactorGraph(const Setup& setup,
   return BuildFactorGraph(setup, rows, log_path, FactorGraphOptions(), graph);
 }
 
-Status BuildFactorGraph(const Setup& setup,
-                        const std::vector<Measurement>& rows,
-                        const std::string& log_path,
-                        const FactorGraphOptions& options, FactorGraph* graph) {
-  if (options.problem != nullptr) {
-    ProblemDeleter borrowed;
-    borrowed.owned = false;
-    graph->problem = std::unique_ptr<ceres::Problem, ProblemDeleter>(
-        options.problem, borrowed);
-  }
-  // Gated rows are removed from the problem after the initial-guess filter
-  // (solver/gating.h): a problem of the graph's own is then made with fast
-  // removal (else each removal scans the whole problem). Only then: fast
-  // removal keeps a residual set per parameter block.
-  bool gated = false;
-  for (const SensorSpec& s : setup.sensors) gated = gated || s.gate > 0.0;
-  if (gated && options.problem == nullptr &&
-      graph->problem->NumResidualBlocks() == 0 &&
-      graph->problem->NumParameterBlocks() == 0) {
-    ceres::Problem::Options problem_options = FactorGraphProblemOptions();
-    problem_options.enable_fast_removal = true;
-    graph->problem = std::make_unique<ceres::Problem>(problem_options);
-  }
-  ceres::Problem& problem = *graph->problem;
-  SharedParameters* shared = options.shared;
-  graph->state_type = setup.state;
-  graph->dim = setup.state_dim();
-  const int n = graph->dim;
+namespace {
 
-  // States: the prior's time, then every distinct row (and extra) time.
+// The graph's parts, built in this order.
+class Builder {
+ public:
+  Builder(const Setup& setup, const std::vector<Measurement>& rows,
+          const std::string& log_path, const FactorGraphOptions& options,
+          FactorGraph* graph)
+      : setup_(setup),
+        rows_(rows),
+        log_path_(log_path),
+        shared_(options.shared),
+        graph_(graph),
+        problem_(*graph->problem) {}
+
+  void States(const std::vector<double>& extra_times);
+  void SensorParameters();
+  void AddParameterBlocks();
+  void PriorAndMotion();
+  Status Measurements();
+
+ private:
+  ResidualBlock Tag(ResidualKind kind, int sensor = -1, int row = -1) const {
+    ResidualBlock tag;
+    tag.kind = kind;
+    tag.sensor = sensor;
+    tag.row = row;
+    tag.source = graph_->source;
+    return tag;
+  }
+  ParameterBlock BlockTag(BlockKind kind, int sensor, double t) const {
+    ParameterBlock tag;
+    tag.kind = kind;
+    tag.sensor = sensor;
+    tag.t = t;
+    tag.source = graph_->source;
+    return tag;
+  }
+  void AddConstantBias(int s);
+  void AddWalk(int s);
+  void AddScale(int s);
+
+  const Setup& setup_;
+  const std::vector<Measurement>& rows_;
+  const std::string& log_path_;
+  SharedParameters* shared_;
+  FactorGraph* graph_;
+  LeastSquares& problem_;
+  std::vector<int> row_state_;
+};
+
+void Builder::States(const std::vector<double>& extra_times) {
   std::vector<double> extra;
-  for (double t : options.extra_times) {
-    if (t > setup.prior_t) extra.push_back(t);
+  for (double t : extra_times) {
+    if (t > setup_.prior_t) extra.push_back(t);
   }
-  std::sort(extra.begin(), extra.end());
-  size_t next_extra = 0;
-  graph->times.assign(1, setup.prior_t);
-  std::vector<int> row_state(rows.size());
-  for (size_t i = 0; i < rows.size(); ++i) {
-    for (; next_extra < extra.size() && extra[next_extra] < rows[i].t;
-         ++next_extra) {
-      if (extra[next_extra] > graph->times.back()) {
-        graph->times.push_back(extra[next_extra]);
-      }
-    }
-    if (rows[i].t > graph->times.back()) graph->times.push_back(rows[i].t);
-    row_state[i] = graph->num_states() - 1;
+  ChooseStates(setup_, rows_, extra, &graph_->times, &row_state_);
+  const int n = graph_->dim;
+  graph_->states.resize(static_cast<size_t>(graph_->num_states()) * n);
+  for (int k = 0; k < graph_->num_states(); ++k) {
+    Eigen::Map<Eigen::VectorXd>(graph_->state(k), n) = setup_.prior_mean;
   }
-  for (; next_extra < extra.size(); ++next_extra) {
-    if (extra[next_extra] > graph->times.back()) {
-      graph->times.push_back(extra[next_extra]);
-    }
-  }
-  const int num_states = graph->num_states();
-  graph->states.resize(static_cast<size_t>(num_states) * n);
-  for (int k = 0; k < num_states; ++k) {
-    Eigen::Map<Eigen::VectorXd>(graph->state(k), n) = setup.prior_mean;
-  }
+}
 
-  // Bias and scale blocks.
+void Builder::SensorParameters() {
   // A sensor without rows has no bias or scale blocks: nothing would
   // determine them.
-  std::vector<int> rows_per_sensor(setup.sensors.size(), 0);
-  for (const Measurement& m : rows) ++rows_per_sensor[m.sensor];
-  graph->sensors.assign(setup.sensors.size(), SensorBlocks());
-  for (size_t s = 0; s < setup.sensors.size(); ++s) {
-    const SensorSpec& spec = setup.sensors[s];
-    SensorBlocks& b = graph->sensors[s];
+  std::vector<int> rows_per_sensor(setup_.sensors.size(), 0);
+  for (const Measurement& m : rows_) ++rows_per_sensor[m.sensor];
+  graph_->sensors.assign(setup_.sensors.size(), SensorBlocks());
+  for (size_t s = 0; s < setup_.sensors.size(); ++s) {
+    const SensorSpec& spec = setup_.sensors[s];
+    SensorBlocks& b = graph_->sensors[s];
     b.name = spec.name;
     b.gate = spec.gate;
     if (rows_per_sensor[s] == 0) continue;
@@ -224,151 +323,239 @@ Status BuildFactorGraph(const Setup& setup,
     b.bias_dim = spec.bias.enabled() ? spec.type->dim : 0;
     b.bias_estimated = spec.bias.estimated();
     if (spec.bias.model == ParameterModel::kConstant) {
-      b.bias_times.assign(1, setup.prior_t);
+      b.bias_times.assign(1, setup_.prior_t);
       b.bias_state.assign(1, 0);
     }
     b.has_scale = spec.scale.enabled();
     b.scale_estimated = spec.scale.estimated();
     if (b.has_scale) b.scale = spec.scale.value[0];
-    if (shared != nullptr) {
+    if (shared_ != nullptr) {
       if (b.bias_model == ParameterModel::kConstant) {
-        b.shared_bias = shared->bias[s].data();
+        b.shared_bias = shared_->bias[s].data();
       }
-      if (b.has_scale) b.shared_scale = &shared->scale[s];
+      if (b.has_scale) b.shared_scale = &shared_->scale[s];
     }
   }
-  for (size_t i = 0; i < rows.size(); ++i) {
-    SensorBlocks& b = graph->sensors[rows[i].sensor];
+  // Random walks: a block at each state that holds rows of the sensor.
+  for (size_t i = 0; i < rows_.size(); ++i) {
+    SensorBlocks& b = graph_->sensors[rows_[i].sensor];
+    const int k = row_state_[i];
     if (b.bias_model == ParameterModel::kRandomWalk &&
-        (b.bias_times.empty() || rows[i].t > b.bias_times.back())) {
-      b.bias_times.push_back(rows[i].t);
-      b.bias_state.push_back(row_state[i]);
+        (b.bias_state.empty() || k > b.bias_state.back())) {
+      b.bias_times.push_back(graph_->times[k]);
+      b.bias_state.push_back(k);
     }
   }
-  for (size_t s = 0; s < setup.sensors.size(); ++s) {
-    SensorBlocks& b = graph->sensors[s];
-    const ParameterSpec& bias = setup.sensors[s].bias;
+  for (size_t s = 0; s < setup_.sensors.size(); ++s) {
+    SensorBlocks& b = graph_->sensors[s];
     if (b.shared_bias != nullptr) continue;
+    const ParameterSpec& bias = setup_.sensors[s].bias;
     b.bias_values.resize(b.bias_times.size() * b.bias_dim);
     for (int j = 0; j < b.num_bias_blocks(); ++j) {
       Eigen::Map<Eigen::VectorXd>(b.bias(j), b.bias_dim) = bias.value;
     }
   }
+}
 
-  // Parameter blocks, in time order.
-  for (int k = 0; k < num_states; ++k)
-    problem.AddParameterBlock(graph->state(k), n);
-  for (size_t s = 0; s < setup.sensors.size(); ++s) {
-    SensorBlocks& b = graph->sensors[s];
-    const SensorSpec& spec = setup.sensors[s];
-    // A shared block, and its prior, enter the problem once.
-    const bool add_bias = b.shared_bias == nullptr || !shared->bias_added[s];
-    const bool add_scale = b.shared_scale == nullptr || !shared->scale_added[s];
-    if (b.shared_bias != nullptr && b.num_bias_blocks() > 0) {
-      shared->bias_added[s] = true;
-    }
-    if (b.shared_scale != nullptr) shared->scale_added[s] = true;
-    for (int j = 0; j < b.num_bias_blocks() && add_bias; ++j) {
-      problem.AddParameterBlock(b.bias(j), b.bias_dim);
-    }
-    if (b.bias_model == ParameterModel::kConstant && add_bias) {
-      if (!b.bias_estimated) {
-        problem.SetParameterBlockConstant(b.bias(0));
-      } else if (spec.bias.has_prior) {
-        problem.AddResidualBlock(
-            MakeGaussianPrior(spec.bias.value, spec.bias.prior_cov), nullptr,
-            b.bias(0));
-      }
+void Builder::AddConstantBias(int s) {
+  SensorBlocks& b = graph_->sensors[s];
+  const SensorSpec& spec = setup_.sensors[s];
+  // A shared block, and its prior, enter the problem once.
+  if (b.shared_bias != nullptr && shared_->bias_block[s] >= 0) {
+    b.bias_block.assign(1, shared_->bias_block[s]);
+    return;
+  }
+  ParameterBlock tag = BlockTag(BlockKind::kBias, s, setup_.prior_t);
+  tag.constant = !b.bias_estimated;
+  tag.angles = BiasAngleMask(spec);
+  const int block = problem_.AddParameterBlock(b.bias(0), b.bias_dim, tag);
+  b.bias_block.assign(1, block);
+  if (b.shared_bias != nullptr) shared_->bias_block[s] = block;
+  if (b.bias_estimated && spec.bias.has_prior) {
+    problem_.AddResidualBlock(
+        MakeGaussianPrior(spec.bias.value, spec.bias.prior_cov), nullptr,
+        {block}, Tag(ResidualKind::kParameterPrior, s));
+  }
+}
+
+void Builder::AddWalk(int s) {
+  SensorBlocks& b = graph_->sensors[s];
+  const SensorSpec& spec = setup_.sensors[s];
+  b.bias_block.resize(b.num_bias_blocks());
+  for (int j = 0; j < b.num_bias_blocks(); ++j) {
+    ParameterBlock tag = BlockTag(BlockKind::kWalkBias, s, b.bias_times[j]);
+    tag.angles = BiasAngleMask(spec);
+    b.bias_block[j] = problem_.AddParameterBlock(b.bias(j), b.bias_dim, tag);
+  }
+  if (spec.bias.has_prior) {
+    problem_.AddResidualBlock(
+        MakeGaussianPrior(spec.bias.value, spec.bias.prior_cov), nullptr,
+        {b.bias_block[0]}, Tag(ResidualKind::kParameterPrior, s));
+  }
+  for (int j = 1; j < b.num_bias_blocks(); ++j) {
+    problem_.AddResidualBlock(
+        MakeRandomWalkFactor(spec.bias.q,
+                             b.bias_times[j] - b.bias_times[j - 1]),
+        nullptr, {b.bias_block[j - 1], b.bias_block[j]},
+        Tag(ResidualKind::kRandomWalk, s));
+  }
+}
+
+void Builder::AddScale(int s) {
+  SensorBlocks& b = graph_->sensors[s];
+  const SensorSpec& spec = setup_.sensors[s];
+  if (b.shared_scale != nullptr && shared_->scale_block[s] >= 0) {
+    b.scale_block = shared_->scale_block[s];
+    return;
+  }
+  ParameterBlock tag = BlockTag(BlockKind::kScale, s, setup_.prior_t);
+  tag.constant = !b.scale_estimated;
+  b.scale_block = problem_.AddParameterBlock(b.scale_value(), 1, tag);
+  if (b.shared_scale != nullptr) shared_->scale_block[s] = b.scale_block;
+  if (b.scale_estimated && spec.scale.has_prior) {
+    problem_.AddResidualBlock(
+        MakeGaussianPrior(spec.scale.value, spec.scale.prior_cov), nullptr,
+        {b.scale_block}, Tag(ResidualKind::kParameterPrior, s));
+  }
+}
+
+void Builder::AddParameterBlocks() {
+  const uint32_t angles = Mask(*setup_.motion);
+  graph_->state_block.resize(graph_->num_states());
+  for (int k = 0; k < graph_->num_states(); ++k) {
+    ParameterBlock tag = BlockTag(BlockKind::kState, -1, graph_->times[k]);
+    tag.angles = angles;
+    graph_->state_block[k] =
+        problem_.AddParameterBlock(graph_->state(k), graph_->dim, tag);
+  }
+  for (size_t s = 0; s < setup_.sensors.size(); ++s) {
+    const SensorBlocks& b = graph_->sensors[s];
+    if (b.bias_model == ParameterModel::kConstant && b.num_bias_blocks() > 0) {
+      AddConstantBias(static_cast<int>(s));
     } else if (b.bias_model == ParameterModel::kRandomWalk &&
                b.num_bias_blocks() > 0) {
-      if (spec.bias.has_prior) {
-        problem.AddResidualBlock(
-            MakeGaussianPrior(spec.bias.value, spec.bias.prior_cov), nullptr,
-            b.bias(0));
-      }
-      for (int j = 1; j < b.num_bias_blocks(); ++j) {
-        problem.AddResidualBlock(
-            MakeRandomWalkFactor(spec.bias.q,
-                                 b.bias_times[j] - b.bias_times[j - 1]),
-            nullptr, b.bias(j - 1), b.bias(j));
-      }
+      AddWalk(static_cast<int>(s));
     }
-    if (b.has_scale && add_scale) {
-      problem.AddParameterBlock(b.scale_block(), 1);
-      if (!b.scale_estimated) {
-        problem.SetParameterBlockConstant(b.scale_block());
-      } else if (spec.scale.has_prior) {
-        problem.AddResidualBlock(
-            MakeGaussianPrior(spec.scale.value, spec.scale.prior_cov), nullptr,
-            b.scale_block());
-      }
-    }
+    if (b.has_scale) AddScale(static_cast<int>(s));
   }
+}
 
-  // Prior and motion.
-  graph->prior = problem.AddResidualBlock(
-      MakeGaussianPrior(setup.prior_mean, setup.prior_cov,
-                        StateAngleMask(setup.state)),
-      nullptr, graph->state(0));
-  graph->motion.clear();
-  graph->motion_costs.clear();
-  for (int k = 0; k + 1 < num_states; ++k) {
-    ceres::CostFunction* cost =
-        MakeMotionCost(setup, graph->times[k + 1] - graph->times[k]);
-    graph->motion_costs.push_back(cost);
-    graph->motion.push_back(problem.AddResidualBlock(
-        cost, nullptr, graph->state(k), graph->state(k + 1)));
+void Builder::PriorAndMotion() {
+  graph_->prior = problem_.AddResidualBlock(
+      MakeGaussianPrior(setup_.prior_mean, setup_.prior_cov,
+                        setup_.motion->AngleMask()),
+      nullptr, {graph_->state_block[0]}, Tag(ResidualKind::kStatePrior));
+  graph_->motion_residuals.clear();
+  for (int k = 0; k + 1 < graph_->num_states(); ++k) {
+    graph_->motion_residuals.push_back(problem_.AddResidualBlock(
+        MakeMotionCost(setup_, graph_->times[k + 1] - graph_->times[k]),
+        nullptr, {graph_->state_block[k], graph_->state_block[k + 1]},
+        Tag(ResidualKind::kMotion)));
   }
+}
 
-  // Measurements.
-  // Each sensor's loss is made at its first row, so that the problem owns
-  // every loss made, also when a row below is an error.
-  std::vector<ceres::LossFunction*> losses(setup.sensors.size(), nullptr);
-  std::vector<int> last_state(setup.sensors.size(), 0);  // integrated types
-  std::vector<int> walk_index(setup.sensors.size(), -1);
-  graph->measurements.clear();
-  graph->measurements.reserve(rows.size());
-  for (size_t i = 0; i < rows.size(); ++i) {
-    const Measurement& m = rows[i];
-    const SensorSpec& spec = setup.sensors[m.sensor];
-    SensorBlocks& b = graph->sensors[m.sensor];
+Status Builder::Measurements() {
+  std::vector<const ceres::LossFunction*> losses(setup_.sensors.size());
+  for (size_t s = 0; s < setup_.sensors.size(); ++s) {
+    losses[s] = problem_.OwnLoss(MakeLoss(setup_.sensors[s].loss));
+  }
+  // Integrated types: the state and time of each sensor's previous row.
+  std::vector<int> last_state(setup_.sensors.size(), 0);
+  std::vector<double> last_t(setup_.sensors.size(), setup_.prior_t);
+  std::vector<int> walk_index(setup_.sensors.size(), 0);
+  graph_->measurements.clear();
+  graph_->measurements.reserve(rows_.size());
+  std::vector<int> blocks;
+  for (size_t i = 0; i < rows_.size(); ++i) {
+    const Measurement& m = rows_[i];
+    const SensorSpec& spec = setup_.sensors[m.sensor];
+    SensorBlocks& b = graph_->sensors[m.sensor];
     MeasurementEntry e;
     e.row = static_cast<int>(i);
     e.sensor = m.sensor;
-    e.state = row_state[i];
+    e.state = row_state_[i];
+    e.y[0] = m.y[0];
+    e.y[1] = m.y[1];
     double dt = 0.0;
+    double offset[2] = {0.0, m.t - graph_->times[e.state]};
+    blocks.clear();
     if (spec.type->num_states == 2) {
       e.prev_state = last_state[m.sensor];
-      if (e.prev_state == e.state) {
+      dt = m.t - last_t[m.sensor];
+      if (!(dt > 0.0)) {
         return Status::AtLine(
-            log_path, m.line,
+            log_path_, m.line,
             "sensor '" + spec.name + "' (" + spec.type->name +
                 ") measures over the interval since its previous row (or the "
                 "prior's time), and this row's interval is empty");
       }
-      dt = graph->times[e.state] - graph->times[e.prev_state];
+      offset[0] = last_t[m.sensor] - graph_->times[e.prev_state];
+      e.dt = dt;
       last_state[m.sensor] = e.state;
-      e.blocks.push_back(graph->state(e.prev_state));
+      last_t[m.sensor] = m.t;
+      blocks.push_back(graph_->state_block[e.prev_state]);
+    } else {
+      offset[0] = offset[1];
+      offset[1] = 0.0;
     }
-    e.blocks.push_back(graph->state(e.state));
+    blocks.push_back(graph_->state_block[e.state]);
     if (b.bias_model == ParameterModel::kConstant) {
       e.bias_block = 0;
     } else if (b.bias_model == ParameterModel::kRandomWalk) {
       int& j = walk_index[m.sensor];
-      while (j + 1 < b.num_bias_blocks() && b.bias_times[j + 1] <= m.t) ++j;
+      while (j + 1 < b.num_bias_blocks() && b.bias_state[j + 1] <= e.state) ++j;
       e.bias_block = j;
     }
-    if (e.bias_block >= 0) e.blocks.push_back(b.bias(e.bias_block));
-    if (b.has_scale) e.blocks.push_back(b.scale_block());
-    ceres::CostFunction* cost = MakeMeasurementCost(setup, m, dt);
-    e.cost = cost;
-    if (losses[m.sensor] == nullptr) {
-      losses[m.sensor] = MakeLoss(spec.loss);
-    }
-    e.id = problem.AddResidualBlock(cost, losses[m.sensor], e.blocks);
-    graph->measurements.push_back(std::move(e));
+    if (e.bias_block >= 0) blocks.push_back(b.bias_block[e.bias_block]);
+    if (b.has_scale) blocks.push_back(b.scale_block);
+    e.residual = problem_.AddResidualBlock(
+        MakeMeasurementCost(setup_, m, dt, offset), losses[m.sensor], blocks,
+        Tag(ResidualKind::kMeasurement, m.sensor, e.row));
+    graph_->measurements.push_back(e);
   }
   return Status::Ok();
+}
+
+}  // namespace
+
+Status BuildFactorGraph(const Setup& setup,
+                        const std::vector<Measurement>& rows,
+                        const std::string& log_path,
+                        const FactorGraphOptions& options, FactorGraph* graph) {
+  if (options.problem != nullptr) {
+    graph->problem = options.problem;
+  } else {
+    graph->owned_problem = std::make_unique<LeastSquares>();
+    graph->problem = graph->owned_problem.get();
+  }
+  LeastSquares& problem = *graph->problem;
+  if (problem.sensor_names.empty()) {
+    for (const SensorSpec& s : setup.sensors)
+      problem.sensor_names.push_back(s.name);
+  }
+  if (static_cast<int>(problem.source_names.size()) <= options.source) {
+    problem.source_names.resize(options.source + 1);
+  }
+  problem.source_names[options.source] = log_path;
+  if (static_cast<int>(problem.row_lines.size()) <= options.source) {
+    problem.row_lines.resize(options.source + 1);
+  }
+  std::vector<int>& lines = problem.row_lines[options.source];
+  lines.resize(rows.size());
+  for (size_t i = 0; i < rows.size(); ++i) lines[i] = rows[i].line;
+  graph->setup = &setup;
+  graph->motion = setup.motion;
+  graph->dim = setup.state_dim();
+  graph->source = options.source;
+  Builder builder(setup, rows, log_path, options, graph);
+  builder.States(options.extra_times);
+  problem.Reserve(problem.num_parameter_blocks() + graph->num_states() + 8,
+                  problem.num_residual_blocks() + graph->num_states() +
+                      static_cast<int>(rows.size()) + 8);
+  builder.SensorParameters();
+  builder.AddParameterBlocks();
+  builder.PriorAndMotion();
+  return builder.Measurements();
 }
 
 }  // namespace fgs

@@ -249,7 +249,8 @@ Status ParseParameter(const Reader& rd, const YAML::Node& node,
 }
 
 Status ParseSensor(const Reader& rd, const std::string& name,
-                   const YAML::Node& node, StateType state, SensorSpec* s) {
+                   const YAML::Node& node, const MotionModelInfo& state,
+                   SensorSpec* s) {
   const std::string what = "sensor '" + name + "'";
   FGS_RETURN_IF_ERROR(rd.Map(node, what));
   FGS_RETURN_IF_ERROR(rd.KnownKeys(node, what,
@@ -267,9 +268,8 @@ Status ParseSensor(const Reader& rd, const std::string& name,
   }
   if (!s->type->ValidFor(state)) {
     return rd.Error(type, what + ": type " + s->type->name +
-                              " needs a ct state (it reads the heading or "
-                              "turn rate), but the state is " +
-                              StateTypeName(state));
+                              " reads the heading or turn rate, which a " +
+                              state.name + " state does not have");
   }
   const int dim = s->type->dim;
   bool found = false;
@@ -291,6 +291,12 @@ Status ParseSensor(const Reader& rd, const std::string& name,
     if (s->scale.enabled() && !s->type->allows_scale) {
       return rd.Error(node["scale"],
                       what + ": type " + s->type->name + " has no scale error");
+    }
+    if (s->scale.has_value && !(1.0 + s->scale.value[0] > 0.0)) {
+      return rd.Error(node["scale"]["value"],
+                      what + " scale: a value of " +
+                          std::to_string(s->scale.value[0]) +
+                          " makes 1 + k <= 0, an impossible scale");
     }
   }
   if (node["loss"]) {
@@ -330,38 +336,43 @@ Status ParseSensor(const Reader& rd, const std::string& name,
 Status ParseRoot(const Reader& rd, const YAML::Node& root, Setup* setup) {
   if (!root.IsMap()) return rd.Error(root, "the setup must be a YAML map");
   FGS_RETURN_IF_ERROR(
-      rd.KnownKeys(root, "the setup", {"state", "motion", "prior", "sensors"}));
+      rd.KnownKeys(root, "the setup",
+                   {"state", "motion", "time_resolution", "prior", "sensors"}));
   const YAML::Node state = root["state"];
-  if (!state) return rd.Error(root, "missing key 'state' (cv or ct)");
-  if (state.IsScalar() && state.Scalar() == "cv") {
-    setup->state = StateType::kCv;
-  } else if (state.IsScalar() && state.Scalar() == "ct") {
-    setup->state = StateType::kCt;
-  } else {
-    return rd.Error(state, "state must be cv or ct");
+  if (!state) {
+    return rd.Error(root, "missing key 'state' (" + MotionModelNames() + ")");
+  }
+  const std::string state_name = state.IsScalar() ? state.Scalar() : "";
+  setup->motion = FindMotionModel(state_name);
+  if (setup->motion == nullptr) {
+    return rd.Error(state, "state must be one of " + MotionModelNames() +
+                               ", not '" + state_name + "'");
   }
   const int n = setup->state_dim();
 
   const YAML::Node motion = root["motion"];
   if (!motion) return rd.Error(root, "missing key 'motion'");
   FGS_RETURN_IF_ERROR(rd.Map(motion, "motion"));
-  if (setup->state == StateType::kCv) {
-    FGS_RETURN_IF_ERROR(rd.KnownKeys(motion, "motion (cv)", {"q"}));
-    if (!motion["q"]) return rd.Error(motion, "motion: missing key 'q'");
-    FGS_RETURN_IF_ERROR(rd.Positive(motion["q"], "motion q", &setup->q));
-  } else {
-    FGS_RETURN_IF_ERROR(
-        rd.KnownKeys(motion, "motion (ct)", {"q_speed", "q_turn_rate"}));
-    for (const char* key : {"q_speed", "q_turn_rate"}) {
-      if (!motion[key]) {
-        return rd.Error(motion,
-                        std::string("motion: missing key '") + key + "'");
-      }
+  const std::vector<std::string>& keys = setup->motion->noise_names;
+  FGS_RETURN_IF_ERROR(rd.KnownKeys(
+      motion, "motion (" + state_name + ")",
+      std::set<std::string>(keys.begin(), keys.end())));
+  setup->motion_noise.assign(keys.size(), 0.0);
+  for (size_t i = 0; i < keys.size(); ++i) {
+    if (!motion[keys[i]]) {
+      return rd.Error(motion, "motion: missing key '" + keys[i] + "'");
     }
-    FGS_RETURN_IF_ERROR(
-        rd.Positive(motion["q_speed"], "motion q_speed", &setup->q_speed));
-    FGS_RETURN_IF_ERROR(rd.Positive(motion["q_turn_rate"], "motion q_turn_rate",
-                                    &setup->q_turn_rate));
+    FGS_RETURN_IF_ERROR(rd.Positive(motion[keys[i]], "motion " + keys[i],
+                                    &setup->motion_noise[i]));
+  }
+  if (root["time_resolution"]) {
+    FGS_RETURN_IF_ERROR(rd.Positive(root["time_resolution"], "time_resolution",
+                                    &setup->time_resolution));
+    if (setup->time_resolution > 1.0) {
+      return rd.Error(root["time_resolution"],
+                      "time_resolution must be at most 1 s (rows closer than "
+                      "it share a state)");
+    }
   }
 
   const YAML::Node prior = root["prior"];
@@ -407,7 +418,7 @@ Status ParseRoot(const Reader& rd, const YAML::Node& root, Setup* setup) {
       return rd.Error(kv.first, "sensor '" + name + "' is defined twice");
     }
     SensorSpec s;
-    FGS_RETURN_IF_ERROR(ParseSensor(rd, name, kv.second, setup->state, &s));
+    FGS_RETURN_IF_ERROR(ParseSensor(rd, name, kv.second, *setup->motion, &s));
     setup->sensors.push_back(std::move(s));
   }
   return Status::Ok();
@@ -461,6 +472,12 @@ int Setup::FindSensor(const std::string& name) const {
     if (sensors[i].name == name) return static_cast<int>(i);
   }
   return -1;
+}
+
+std::vector<std::string> Setup::SensorNames() const {
+  std::vector<std::string> names;
+  for (const SensorSpec& s : sensors) names.push_back(s.name);
+  return names;
 }
 
 Status ParseSetup(const std::string& yaml_text, const std::string& path,
@@ -517,15 +534,17 @@ std::string SetupToYaml(const Setup& setup) {
   YAML::Emitter out;
   out.SetDoublePrecision(17);
   out << YAML::BeginMap;
-  out << YAML::Key << "state" << YAML::Value << StateTypeName(setup.state);
+  out << YAML::Key << "state" << YAML::Value << setup.motion->name;
   out << YAML::Key << "motion" << YAML::Value << YAML::Flow << YAML::BeginMap;
-  if (setup.state == StateType::kCv) {
-    out << YAML::Key << "q" << YAML::Value << setup.q;
-  } else {
-    out << YAML::Key << "q_speed" << YAML::Value << setup.q_speed;
-    out << YAML::Key << "q_turn_rate" << YAML::Value << setup.q_turn_rate;
+  for (size_t i = 0; i < setup.motion_noise.size(); ++i) {
+    out << YAML::Key << setup.motion->noise_names[i] << YAML::Value
+        << setup.motion_noise[i];
   }
   out << YAML::EndMap;
+  if (setup.time_resolution != kDefaultTimeResolution) {
+    out << YAML::Key << "time_resolution" << YAML::Value
+        << setup.time_resolution;
+  }
   out << YAML::Key << "prior" << YAML::Value << YAML::BeginMap;
   out << YAML::Key << "t" << YAML::Value << setup.prior_t;
   out << YAML::Key << "mean" << YAML::Value;

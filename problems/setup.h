@@ -10,8 +10,8 @@
 #include <vector>
 
 #include "Eigen/Core"
+#include "factors/motion_registry.h"
 #include "factors/sensor_registry.h"
-#include "factors/state_types.h"
 #include "problems/status.h"
 
 namespace fgs {
@@ -64,23 +64,31 @@ struct SensorSpec {
   int line = 0;
 };
 
+// Rows closer than this (seconds) to a state's time share that state
+// (problems/factor_graph.h); setup key `time_resolution`.
+constexpr double kDefaultTimeResolution = 1e-4;
+
 struct Setup {
   std::string path;
-  StateType state = StateType::kCv;
-  double q = 0.0;            // cv
-  double q_speed = 0.0;      // ct
-  double q_turn_rate = 0.0;  // ct
+  // The state type and its motion model (`state:`), and the densities of
+  // its noise (`motion:`, in motion->noise_names order).
+  const MotionModelInfo* motion = nullptr;
+  std::vector<double> motion_noise;
+  double time_resolution = kDefaultTimeResolution;
   double prior_t = 0.0;
   Eigen::VectorXd prior_mean;
   Eigen::MatrixXd prior_cov;
   std::vector<SensorSpec> sensors;
 
-  int state_dim() const { return StateDim(state); }
+  int state_dim() const { return motion->dim; }
   // Index of the sensor of that name, or -1.
   int FindSensor(const std::string& name) const;
+  std::vector<std::string> SensorNames() const;
   // Spectral density of the along-track acceleration (q for cv, q_speed
   // for ct): what a distance measurement's bridge variance needs.
-  double AlongTrackQ() const { return state == StateType::kCv ? q : q_speed; }
+  double AlongTrackQ() const {
+    return motion->along_track_q(motion_noise.data());
+  }
 };
 
 Status LoadSetup(const std::string& path, Setup* setup);

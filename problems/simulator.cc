@@ -6,7 +6,6 @@
 
 #include "Eigen/Cholesky"
 #include "factors/angles.h"
-#include "factors/cv_motion_factor.h"
 
 namespace fgs {
 namespace {
@@ -27,34 +26,26 @@ class Gaussian {
   std::normal_distribution<double> normal_;
 };
 
-// The truth and its running integrals.
+// The truth (angles unwrapped) and its running integrals.
 struct Truth {
   Eigen::VectorXd x;
   double distance = 0.0;  // integral of the speed
-  double heading = 0.0;   // ct: the unwrapped heading
 };
 
 void Step(const Setup& setup, double h, Gaussian* g, Truth* s) {
-  Eigen::VectorXd& x = s->x;
-  if (setup.state == StateType::kCv) {
-    const double speed_a = std::hypot(x[2], x[3]);
-    x = CvMotionFactor::Transition(h) * x +
-        g->Draw(CvMotionFactor::ProcessNoise(h, setup.q));
-    s->distance += 0.5 * h * (speed_a + std::hypot(x[2], x[3]));
-    return;
+  const MotionModelInfo& motion = *setup.motion;
+  const double speed_a = motion.speed(s->x.data());
+  motion.simulate_step(setup.motion_noise.data(), h,
+                       [g]() { return g->Next(); }, s->x.data());
+  s->distance += 0.5 * h * (speed_a + motion.speed(s->x.data()));
+}
+
+// The truth as reported: angles wrapped.
+Eigen::VectorXd Wrapped(const MotionModelInfo& motion, Eigen::VectorXd x) {
+  for (int i = 0; i < motion.dim; ++i) {
+    if (motion.IsAngle(i)) x[i] = WrapAngle(x[i]);
   }
-  const double v_a = x[2];
-  const double phi_a = s->heading;
-  x[2] += std::sqrt(setup.q_speed * h) * g->Next();
-  Eigen::Matrix2d c;
-  c << h * h * h / 3.0, h * h / 2.0, h * h / 2.0, h;
-  const Eigen::Vector2d w = g->Draw(setup.q_turn_rate * c);
-  s->heading += x[4] * h + w[0];
-  x[4] += w[1];
-  x[0] += 0.5 * h * (v_a * std::cos(phi_a) + x[2] * std::cos(s->heading));
-  x[1] += 0.5 * h * (v_a * std::sin(phi_a) + x[2] * std::sin(s->heading));
-  x[3] = WrapAngle(s->heading);
-  s->distance += 0.5 * h * (v_a + x[2]);
+  return x;
 }
 
 }  // namespace
@@ -98,14 +89,11 @@ Status Simulate(const Setup& setup, double duration, uint64_t seed,
     }
   }
 
+  const MotionModelInfo& motion = *setup.motion;
   Truth truth;
   truth.x = setup.prior_mean + g.Draw(setup.prior_cov);
-  if (setup.state == StateType::kCt) {
-    truth.heading = truth.x[3];
-    truth.x[3] = WrapAngle(truth.x[3]);
-  }
   sim->t.push_back(t0);
-  sim->x.push_back(truth.x);
+  sim->x.push_back(Wrapped(motion, truth.x));
   std::vector<Truth> last(num_sensors, truth);  // at each sensor's previous row
   std::vector<double> last_t(num_sensors, t0);
   double t = t0;
@@ -117,7 +105,7 @@ Status Simulate(const Setup& setup, double duration, uint64_t seed,
       for (int i = 0; i < steps; ++i) Step(setup, h, &g, &truth);
       t = te;
       sim->t.push_back(t);
-      sim->x.push_back(truth.x);
+      sim->x.push_back(Wrapped(motion, truth.x));
     }
     const SensorSpec& spec = setup.sensors[s];
     const SensorTypeInfo& type = *spec.type;
@@ -126,16 +114,16 @@ Status Simulate(const Setup& setup, double duration, uint64_t seed,
       bias[s] += g.Draw(spec.bias.q * dt);
     }
     double h[2] = {0.0, 0.0};
-    if (std::string(type.name) == "distance") {
+    if (type.integral == Integral::kSpeed) {
       h[0] = truth.distance - last[s].distance;
-    } else if (std::string(type.name) == "heading_change") {
-      h[0] = truth.heading - last[s].heading;
+    } else if (type.integral == Integral::kTurnRate) {
+      h[0] = motion.heading(truth.x.data()) - motion.heading(last[s].x.data());
     } else {
       SensorContext context;
       context.position[0] = spec.position[0];
       context.position[1] = spec.position[1];
       const double* x[] = {truth.x.data()};
-      type.predict(setup.state, x, context, h);
+      type.predict(motion.index, x, context, h);
     }
     Measurement m;
     m.t = t;

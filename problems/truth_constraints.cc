@@ -3,9 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
-#include "Eigen/LU"
-#include "ceres/manifold.h"
 #include "factors/angles.h"
+#include "factors/motion_prediction.h"
 #include "problems/output_file.h"
 
 namespace fgs {
@@ -60,46 +59,30 @@ std::vector<double> TruthStateTimes(const StateTable& truth, double prior_t,
 
 void InitializeFromTruth(const StateTable& truth, FactorGraph* graph) {
   const int n = graph->dim;
+  const MotionModelInfo& motion = *graph->motion;
   const size_t m = truth.t.size();
-  if (m < 2) return;
-  const bool ct = graph->state_type == StateType::kCt;
-  const bool has_p = truth.Has(0) && truth.Has(1);
-  // The derived full state at each truth time; NaN where not determined.
-  std::vector<Eigen::VectorXd> x(m, Eigen::VectorXd::Constant(n, NAN));
-  // Unwrapped heading (given, or the course from the positions).
-  std::vector<double> heading(m, NAN);
+  if (m < 2 || !truth.Has(0) || !truth.Has(1)) return;
+  // The state each truth row implies: its position, the velocity of the
+  // positions by central differences, the given components as given. An
+  // angle the velocity does not determine (at rest) keeps the last one.
+  std::vector<Eigen::VectorXd> x(m, Eigen::VectorXd(n));
+  std::vector<double> last_angle(n, 0.0);
   for (size_t j = 0; j < m; ++j) {
     const size_t a = j == 0 ? 0 : j - 1;
     const size_t b = j + 1 == m ? j : j + 1;
     const double dt = truth.t[b] - truth.t[a];
-    if (has_p) {
-      const double d1 = (truth.x[b][0] - truth.x[a][0]) / dt;
-      const double d2 = (truth.x[b][1] - truth.x[a][1]) / dt;
-      if (!ct) {
-        x[j][2] = d1;
-        x[j][3] = d2;
-      } else {
-        x[j][2] = std::hypot(d1, d2);
-        if (!truth.Has(3) && x[j][2] > 1e-6) heading[j] = std::atan2(d2, d1);
-      }
-    }
-    if (ct && truth.Has(3)) heading[j] = truth.x[j][3];
-  }
-  if (ct) {
-    // Unwrap, carrying the last known heading over gaps (at rest).
-    double previous = NAN;
-    for (size_t j = 0; j < m; ++j) {
-      if (std::isnan(heading[j])) heading[j] = previous;
-      if (!std::isnan(previous) && !std::isnan(heading[j])) {
-        heading[j] = previous + WrapAngle(heading[j] - previous);
-      }
-      previous = heading[j];
-    }
-    for (size_t j = 0; j < m; ++j) {
-      const size_t a = j == 0 ? 0 : j - 1;
-      const size_t b = j + 1 == m ? j : j + 1;
-      x[j][3] = heading[j];
-      x[j][4] = (heading[b] - heading[a]) / (truth.t[b] - truth.t[a]);
+    const double p[2] = {truth.x[j][0], truth.x[j][1]};
+    const double v[2] = {(truth.x[b][0] - truth.x[a][0]) / dt,
+                         (truth.x[b][1] - truth.x[a][1]) / dt};
+    motion.from_position_velocity(p, v, x[j].data());
+    const bool moving = std::hypot(v[0], v[1]) > 1e-3;
+    for (int c = 0; c < n; ++c) {
+      if (truth.Has(c)) x[j][c] = truth.x[j][c];
+      if (!motion.IsAngle(c)) continue;
+      if (!truth.Has(c) && !moving && j > 0) x[j][c] = last_angle[c];
+      // Unwrapped along the truth, so that interpolation takes short arcs.
+      if (j > 0) x[j][c] = last_angle[c] + WrapAngle(x[j][c] - last_angle[c]);
+      last_angle[c] = x[j][c];
     }
   }
   size_t j = 0;
@@ -108,18 +91,17 @@ void InitializeFromTruth(const StateTable& truth, FactorGraph* graph) {
     while (j < m && truth.t[j] < t) ++j;
     if (j == m) break;
     Eigen::VectorXd v;
-    if (truth.t[j] == t || j == 0) {
-      if (truth.t[j] != t) continue;  // before the truth
+    if (truth.t[j] == t) {
       v = x[j];
+    } else if (j == 0) {
+      continue;  // before the truth
     } else {
       const double s = (t - truth.t[j - 1]) / (truth.t[j] - truth.t[j - 1]);
       v = x[j - 1] + s * (x[j] - x[j - 1]);
     }
     double* state = graph->state(k);
     for (int c = 0; c < n; ++c) {
-      if (std::isfinite(v[c])) {
-        state[c] = StateIsAngle(graph->state_type, c) ? WrapAngle(v[c]) : v[c];
-      }
+      state[c] = motion.IsAngle(c) ? WrapAngle(v[c]) : v[c];
     }
   }
 }
@@ -127,36 +109,11 @@ void InitializeFromTruth(const StateTable& truth, FactorGraph* graph) {
 namespace {
 
 // Solves motion k (states k, k + 1) for zero residual in one of its states,
-// the other held. Keeps the start if Newton's method fails.
+// the other held (keeping the start if Newton's method fails).
 void SolveMotion(FactorGraph* graph, int k, bool for_later) {
-  const ceres::CostFunction& cost = *graph->motion_costs[k];
-  const int n = graph->dim;
-  const int m = cost.num_residuals();
-  if (m != n) return;
-  double* x = graph->state(for_later ? k + 1 : k);
-  const Eigen::VectorXd start = Eigen::Map<Eigen::VectorXd>(x, n);
-  Eigen::VectorXd r(m);
-  Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor> jac(m,
-                                                                             n);
-  double* params[] = {graph->state(k), graph->state(k + 1)};
-  double* jacobians[] = {nullptr, nullptr};
-  jacobians[for_later ? 1 : 0] = jac.data();
-  Eigen::Map<Eigen::VectorXd> xv(x, n);
-  for (int it = 0; it < 6; ++it) {
-    if (!cost.Evaluate(params, r.data(), jacobians) || !r.allFinite() ||
-        !jac.allFinite()) {
-      xv = start;
-      return;
-    }
-    const Eigen::VectorXd dx = jac.fullPivLu().solve(r);
-    if (!dx.allFinite()) {
-      xv = start;
-      return;
-    }
-    xv -= dx;
-    if (dx.norm() < 1e-13 * (1.0 + xv.norm())) break;
-  }
-  if (!xv.allFinite()) xv = start;
+  SolveMotionEnd(graph->motion_cost(k), graph->dim,
+                 graph->state(for_later ? k : k + 1), for_later,
+                 graph->state(for_later ? k + 1 : k));
 }
 
 }  // namespace
@@ -218,19 +175,15 @@ void ApplyTruth(const StateTable& truth, FactorGraph* graph,
     for (int c : given) {
       const double a = truth.x[j - 1][c];
       double d = truth.x[j][c] - a;
-      if (StateIsAngle(graph->state_type, c)) d = WrapAngle(d);
+      if (graph->motion->IsAngle(c)) d = WrapAngle(d);
       x[c] = a + s * d;
     }
   }
-  ceres::Problem& problem = *graph->problem;
   for (int k = 0; k < num_states; ++k) {
-    if (constraints->fixed[k].empty()) continue;
-    if (static_cast<int>(constraints->fixed[k].size()) == n) {
-      problem.SetParameterBlockConstant(graph->state(k));
-    } else {
-      problem.SetManifold(graph->state(k),
-                          new ceres::SubsetManifold(n, constraints->fixed[k]));
-    }
+    ParameterBlock& b = graph->problem->parameter(graph->state_block[k]);
+    b.fixed = 0;
+    for (int c : constraints->fixed[k]) b.fixed |= 1u << c;
+    b.constant = static_cast<int>(constraints->fixed[k].size()) == n;
   }
 }
 

@@ -58,12 +58,11 @@ std::vector<double> TruthStateTimes(const StateTable& truth, double prior_t,
 void ApplyTruth(const StateTable& truth, FactorGraph* graph,
                 StateConstraints* constraints);
 
-// A starting point for the components a truth does not give, where its
-// given ones determine them by central differences: cv velocity from the
-// positions; ct speed (and heading, if not given) from the positions, ct
-// turn rate from the heading. Set at every state (interpolated between the
-// truth's times); components nothing determines keep their value. Call
-// before ApplyTruth.
+// A starting point for the components a truth does not give: the state
+// with the truth's position and the velocity of its positions (central
+// differences), MotionModelInfo::from_position_velocity, with the given
+// components as given; set at every state within the truth's span
+// (interpolated between its times). Call before ApplyTruth.
 void InitializeFromTruth(const StateTable& truth, FactorGraph* graph);
 
 // Makes the free states consistent with the motion model next to the

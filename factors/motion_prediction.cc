@@ -1,0 +1,79 @@
+#include "factors/motion_prediction.h"
+
+#include <cmath>
+
+#include "Eigen/LU"
+#include "factors/angles.h"
+#include "factors/state_dependent_noise.h"
+
+namespace fgs {
+
+bool PredictMotion(ceres::CostFunction* motion, const MotionModelInfo& model,
+                   const double* x_a, double dt, MotionPrediction* out) {
+  using RowMajor =
+      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  const int n = model.dim;
+  out->x.resize(n);
+  model.propagate(x_a, dt, out->x.data());
+  auto* noise = dynamic_cast<StateDependentNoise*>(motion);
+  Eigen::VectorXd r(n);
+  RowMajor a(n, n), b(n, n);
+  const double* p[] = {x_a, out->x.data()};
+  auto evaluate = [&](bool with_a) {
+    if (noise != nullptr && !noise->SetNoiseReference(p)) return false;
+    double* j[] = {with_a ? a.data() : nullptr, b.data()};
+    return motion->Evaluate(p, r.data(), j) && r.allFinite() &&
+           b.allFinite() && (!with_a || a.allFinite());
+  };
+  bool converged = false;
+  for (int it = 0; it < 10; ++it) {
+    if (!evaluate(false)) return false;
+    if (r.norm() <= 1e-9) {
+      converged = true;
+      break;
+    }
+    const Eigen::VectorXd step = b.fullPivLu().solve(r);
+    if (!step.allFinite()) return false;
+    out->x -= step;
+  }
+  if (!evaluate(true)) return false;
+  converged = converged || r.norm() <= 1e-9;
+  const Eigen::MatrixXd b_inv = b.fullPivLu().inverse();
+  out->F = -b_inv * a;
+  out->Q = b_inv * b_inv.transpose();
+  for (int i = 0; i < n; ++i) {
+    if (model.IsAngle(i)) out->x[i] = WrapAngle(out->x[i]);
+  }
+  return converged && out->F.allFinite() && out->Q.allFinite();
+}
+
+bool SolveMotionEnd(const ceres::CostFunction& motion, int n,
+                    const double* held, bool later, double* end) {
+  using RowMajor =
+      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  Eigen::Map<Eigen::VectorXd> x(end, n);
+  const Eigen::VectorXd start = x;
+  const int m = motion.num_residuals();
+  Eigen::VectorXd r(m);
+  RowMajor jac(m, n);
+  const double* p[] = {later ? held : end, later ? end : held};
+  double* j[] = {later ? nullptr : jac.data(), later ? jac.data() : nullptr};
+  for (int it = 0; it < 10; ++it) {
+    if (!motion.Evaluate(p, r.data(), j) || !r.allFinite() ||
+        !jac.allFinite()) {
+      break;
+    }
+    if (r.norm() <= 1e-9) return true;
+    const Eigen::VectorXd step = jac.fullPivLu().solve(r);
+    if (!step.allFinite()) break;
+    x -= step;
+  }
+  if (motion.Evaluate(p, r.data(), nullptr) && r.allFinite() &&
+      r.norm() <= 1e-9) {
+    return true;
+  }
+  x = start;
+  return false;
+}
+
+}  // namespace fgs

@@ -1,0 +1,177 @@
+#include "problems/least_squares.h"
+
+#include <cmath>
+
+#include "glog/logging.h"
+#include "problems/output_file.h"
+
+namespace fgs {
+
+int ParameterBlock::TangentSize() const {
+  if (constant) return 0;
+  int n = 0;
+  for (int i = 0; i < size; ++i) n += IsFixed(i) ? 0 : 1;
+  return n;
+}
+
+int LeastSquares::AddParameterBlock(double* data, int size,
+                                    const ParameterBlock& tag) {
+  CHECK(data != nullptr);
+  CHECK(size > 0 && size <= 32);
+  ParameterBlock b = tag;
+  b.data = data;
+  b.size = size;
+  parameters_.push_back(b);
+  return static_cast<int>(parameters_.size()) - 1;
+}
+
+int LeastSquares::AddResidualBlock(ceres::CostFunction* cost,
+                                   const ceres::LossFunction* loss,
+                                   const std::vector<int>& blocks,
+                                   const ResidualBlock& tag) {
+  CHECK(cost != nullptr);
+  CHECK_EQ(cost->parameter_block_sizes().size(), blocks.size());
+  ResidualBlock r;
+  r.cost.reset(cost);
+  r.loss = loss;
+  r.noise = dynamic_cast<StateDependentNoise*>(cost);
+  r.kind = tag.kind;
+  r.sensor = tag.sensor;
+  r.source = tag.source;
+  r.row = tag.row;
+  r.active = tag.active;
+  r.first_block = static_cast<uint32_t>(block_list_.size());
+  r.num_blocks = static_cast<uint16_t>(blocks.size());
+  for (size_t k = 0; k < blocks.size(); ++k) {
+    CHECK(blocks[k] >= 0 && blocks[k] < num_parameter_blocks());
+    CHECK_EQ(cost->parameter_block_sizes()[k], parameters_[blocks[k]].size);
+  }
+  block_list_.insert(block_list_.end(), blocks.begin(), blocks.end());
+  residuals_.push_back(std::move(r));
+  return static_cast<int>(residuals_.size()) - 1;
+}
+
+const ceres::LossFunction* LeastSquares::OwnLoss(ceres::LossFunction* loss) {
+  if (loss == nullptr) return nullptr;
+  losses_.emplace_back(loss);
+  return loss;
+}
+
+void LeastSquares::Reserve(int parameter_blocks, int residual_blocks) {
+  parameters_.reserve(parameter_blocks);
+  residuals_.reserve(residual_blocks);
+  block_list_.reserve(static_cast<size_t>(residual_blocks) * 2);
+}
+
+void LeastSquares::Parameters(int i, double const** values) const {
+  const int* b = blocks(i);
+  for (int k = 0; k < num_blocks(i); ++k) values[k] = parameters_[b[k]].data;
+}
+
+bool LeastSquares::Evaluate(int i, double* residuals,
+                            double** jacobians) const {
+  const double* values[16];
+  CHECK_LE(num_blocks(i), 16);
+  Parameters(i, values);
+  const ceres::CostFunction& cost = *residuals_[i].cost;
+  if (!cost.Evaluate(values, residuals, jacobians)) return false;
+  const int m = cost.num_residuals();
+  for (int k = 0; k < m; ++k) {
+    if (!std::isfinite(residuals[k])) return false;
+  }
+  if (jacobians == nullptr) return true;
+  for (int k = 0; k < num_blocks(i); ++k) {
+    if (jacobians[k] == nullptr) continue;
+    const int n = m * parameters_[blocks(i)[k]].size;
+    for (int e = 0; e < n; ++e) {
+      if (!std::isfinite(jacobians[k][e])) return false;
+    }
+  }
+  return true;
+}
+
+bool LeastSquares::HoldNoiseAtCurrentPoint(int* failed) {
+  const double* values[16];
+  for (int i = 0; i < num_residual_blocks(); ++i) {
+    ResidualBlock& r = residuals_[i];
+    if (r.noise == nullptr) continue;
+    Parameters(i, values);
+    if (!r.noise->SetNoiseReference(values)) {
+      if (failed != nullptr) *failed = i;
+      return false;
+    }
+  }
+  return true;
+}
+
+std::string LeastSquares::Label(int block) const {
+  const ParameterBlock& b = parameters_[block];
+  auto sensor = [&]() {
+    return b.sensor >= 0 && b.sensor < static_cast<int>(sensor_names.size())
+               ? sensor_names[b.sensor]
+               : "sensor " + std::to_string(b.sensor);
+  };
+  std::string label;
+  switch (b.kind) {
+    case BlockKind::kState:
+      label = "state at t=" + FormatDouble(b.t);
+      break;
+    case BlockKind::kWalkBias:
+      label = "bias " + sensor() + " at t=" + FormatDouble(b.t);
+      break;
+    case BlockKind::kBias:
+      label = "bias " + sensor();
+      break;
+    case BlockKind::kScale:
+      label = "scale " + sensor();
+      break;
+  }
+  if (source_names.size() > 1 && b.kind != BlockKind::kBias &&
+      b.kind != BlockKind::kScale &&
+      b.source < static_cast<int>(source_names.size())) {
+    label = source_names[b.source] + ": " + label;
+  }
+  return label;
+}
+
+Status LeastSquares::Fault(int residual, const std::string& what) const {
+  const ResidualBlock& r = residuals_[residual];
+  const std::string file = r.source < static_cast<int>(source_names.size())
+                               ? source_names[r.source]
+                               : std::string("log");
+  auto sensor = [&]() {
+    return r.sensor >= 0 && r.sensor < static_cast<int>(sensor_names.size())
+               ? "sensor '" + sensor_names[r.sensor] + "'"
+               : std::string("a sensor");
+  };
+  switch (r.kind) {
+    case ResidualKind::kMeasurement: {
+      int line = 0;
+      if (r.source < static_cast<int>(row_lines.size()) && r.row >= 0 &&
+          r.row < static_cast<int>(row_lines[r.source].size())) {
+        line = row_lines[r.source][r.row];
+      }
+      return Status::AtLine(file, line, what + " (" + sensor() + ")");
+    }
+    case ResidualKind::kMotion: {
+      const int* b = blocks(residual);
+      return Status::AtLine(
+          file, 0,
+          what + " (the motion from t=" + FormatDouble(parameters_[b[0]].t) +
+              " to t=" + FormatDouble(parameters_[b[1]].t) + ")");
+    }
+    case ResidualKind::kStatePrior:
+      return Status::AtLine(file, 0, what + " (the prior of the first state)");
+    case ResidualKind::kParameterPrior:
+      return Status::AtLine(file, 0,
+                            what + " (the prior of a parameter of " +
+                                sensor() + ")");
+    case ResidualKind::kRandomWalk:
+      return Status::AtLine(file, 0,
+                            what + " (the bias random walk of " + sensor() +
+                                ")");
+  }
+  return Status::AtLine(file, 0, what);
+}
+
+}  // namespace fgs
