@@ -25,9 +25,6 @@ find_package(yaml-cpp REQUIRED)
 find_package(gflags REQUIRED)
 find_package(glog QUIET)
 
-set(FGS_SHARED_DIR "${CMAKE_CURRENT_SOURCE_DIR}/../shared" CACHE PATH
-    "The shared data and checks (../shared beside the clone)")
-
 add_compile_options(-Wall -Wextra -Wno-unused-parameter)
 
 # factors/: measurement and motion models and their cost functors.
@@ -44,7 +41,7 @@ add_library(fgs_problems ${FGS_PROBLEMS_SOURCES})
 target_link_libraries(fgs_problems PUBLIC fgs_factors yaml-cpp)
 
 # solver/: batch smoother, sliding window, calibrator, covariances, Kalman/RTS.
-file(GLOB FGS_SOLVER_SOURCES CONFIGURE_DEPENDS solver/*.cc)
+file(GLOB FGS_SOLVER_SOURCES CONFIGURE_DEPENDS solver/*.cc solver/core/*.cc)
 add_library(fgs_solver ${FGS_SOLVER_SOURCES})
 target_link_libraries(fgs_solver PUBLIC fgs_problems)
 

@@ -135,6 +135,31 @@ int Fail(const Status& status) {
   return 1;
 }
 
+void Warn(const std::string& message) {
+  std::cerr << program_name << ": warning: " << message << std::endl;
+}
+
+Progress* ProgramProgress(bool quiet) {
+  static Progress* progress = nullptr;
+  if (progress == nullptr) {
+    progress = quiet ? new Progress()
+                     : new Progress([](const std::string& line) {
+                         std::cerr << program_name << ": " << line
+                                   << std::endl;
+                       });
+  }
+  return progress;
+}
+
+void PrintFit(const FitReport& fit) {
+  std::cout << "fit (chi2/dof about 1 when the model and its noise are "
+               "right):\n";
+  for (const std::string& line : fit.Lines()) {
+    std::cout << "  " << line << "\n";
+  }
+  for (const std::string& w : fit.Warnings()) Warn(w);
+}
+
 Status RequireFlags(
     const std::vector<std::pair<std::string, std::string>>& flags) {
   for (const auto& [name, value] : flags) {

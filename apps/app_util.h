@@ -7,6 +7,8 @@
 #include <vector>
 
 #include "problems/status.h"
+#include "solver/core/fit_report.h"
+#include "solver/core/progress.h"
 
 namespace fgs {
 
@@ -20,6 +22,16 @@ int Fail(const Status& status);
 // An error unless every flag named has a non-empty value.
 Status RequireFlags(
     const std::vector<std::pair<std::string, std::string>>& flags);
+
+// "<program>: warning: <message>" on stderr.
+void Warn(const std::string& message);
+
+// Progress lines for long runs on stderr, "<program>: [3.1 s] solving:
+// iteration 12, cost ..." (core/progress.h); silent when quiet.
+Progress* ProgramProgress(bool quiet);
+
+// The fit report's lines on stdout (indented), and its warnings.
+void PrintFit(const FitReport& fit);
 
 // An error if any positional arguments remain.
 Status NoPositionalArguments(int argc, char** argv);

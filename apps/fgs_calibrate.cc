@@ -6,7 +6,6 @@
 
 #include "apps/app_util.h"
 #include "gflags/gflags.h"
-#include "glog/logging.h"
 #include "problems/setup.h"
 #include "solver/calibrator.h"
 
@@ -26,10 +25,13 @@ DEFINE_bool(allow_unobservable, false,
             "named on stderr)");
 DEFINE_bool(allow_unconverged, false,
             "write the result, with a warning, if the solver did not converge");
-DEFINE_int32(max_iterations, 100,
-             "solver iterations at most per solve (1 to 10000)");
-DEFINE_int32(threads, 1, "threads for the solver (1 to 64)");
-DEFINE_bool(quiet, false, "no progress lines (glog) on stderr");
+DEFINE_int32(max_iterations, 200,
+             "solver iterations at most per stage (1 to 10000)");
+DEFINE_string(solver, "fgs",
+              "fgs (Levenberg-Marquardt on the square-root system; default) "
+              "or ceres (Ceres's Levenberg-Marquardt, a reference)");
+DEFINE_int32(threads, 1, "threads for --solver=ceres (1 to 64)");
+DEFINE_bool(quiet, false, "no progress lines on stderr");
 
 namespace {
 
@@ -87,6 +89,10 @@ int main(int argc, char** argv) {
   if (FLAGS_threads < 1 || FLAGS_threads > 64) {
     return Fail(fgs::Status::Error("--threads must be in 1..64"));
   }
+  if (FLAGS_solver != "fgs" && FLAGS_solver != "ceres") {
+    return Fail(fgs::Status::Error("--solver must be fgs or ceres, not '" +
+                                   FLAGS_solver + "'"));
+  }
   std::vector<std::string> log_paths, truth_paths;
   if (s = SplitList("logs", FLAGS_logs, &log_paths); !s.ok()) return Fail(s);
   if (s = SplitList("truths", FLAGS_truths, &truth_paths); !s.ok())
@@ -105,15 +111,14 @@ int main(int argc, char** argv) {
     if (s = fgs::CheckOutputs(inputs, {{"out", FLAGS_out}}); !s.ok())
       return Fail(s);
   }
-  if (FLAGS_quiet) FLAGS_minloglevel = 1;
-
   fgs::CalibratorOptions options;
   options.estimate_noise = FLAGS_estimate_noise;
   options.allow_unobservable = FLAGS_allow_unobservable;
   options.allow_unconverged = FLAGS_allow_unconverged;
   options.max_iterations = FLAGS_max_iterations;
   options.num_threads = FLAGS_threads;
-  options.progress = !FLAGS_quiet;
+  options.use_ceres = FLAGS_solver == "ceres";
+  options.progress = fgs::ProgramProgress(FLAGS_quiet);
 
   fgs::Setup setup;
   if (s = fgs::LoadSetup(FLAGS_setup, &setup); !s.ok()) return Fail(s);
@@ -133,23 +138,13 @@ int main(int argc, char** argv) {
             << result.iterations << " solver iterations ("
             << (result.converged ? "converged" : "NOT converged")
             << "), final cost " << result.final_cost << "\n";
-  // Gated rows per sensor, with the log and line of the first few.
-  for (size_t i = 0; i < result.gated_per_sensor.size(); ++i) {
-    if (result.gated_per_sensor[i] == 0) continue;
-    std::cout << "  gated " << result.gated_per_sensor[i] << " rows of sensor "
-              << setup.sensors[i].name << " (";
-    int listed = 0;
-    for (const auto& g : result.gated) {
-      if (g.sensor != static_cast<int>(i)) continue;
-      if (listed++ == 5) {
-        std::cout << ", ...";
-        break;
-      }
-      std::cout << (listed > 1 ? ", " : "") << logs[g.log].path << ":"
-                << g.line;
-    }
-    std::cout << ")\n";
+  std::vector<std::string> log_names;
+  for (const fgs::CalibrationLog& log : logs) log_names.push_back(log.path);
+  for (const std::string& line :
+       result.gated.Describe(setup.SensorNames(), log_names)) {
+    std::cout << "  " << line << "\n";
   }
+  fgs::PrintFit(result.fit);
   for (const fgs::CalibratedParameter& p : result.parameters) {
     std::cout << "  " << p.name << ":";
     if (p.written) {

@@ -1,5 +1,6 @@
 // fgs_smooth: batch-smooths a log.
 
+#include <cmath>
 #include <iostream>
 
 #include "apps/app_util.h"
@@ -15,26 +16,26 @@ DEFINE_string(out, "", "output: every state with its covariance (CSV)");
 DEFINE_string(
     biases_out, "",
     "output: every estimated bias and scale with its covariance (CSV)");
-DEFINE_string(
-    initial_guess, "smoother",
-    "starting point: smoother (EKF + RTS pass), filter (EKF pass) or prior");
-DEFINE_string(solver, "auto",
-              "auto (Gauss-Newton in square-root form from the initial guess; "
-              "Ceres only if it does not converge there) or ceres (always "
-              "Ceres's Levenberg-Marquardt first)");
-DEFINE_int32(max_iterations, 500,
-             "solver iterations at most (1 to 10000); with --solver=auto also "
-             "bounds the Gauss-Newton steps tried before Ceres");
-DEFINE_int32(threads, 1, "threads for the solver (1 to 64)");
+DEFINE_string(initial_guess, "smoother",
+              "the start: smoother (the filter and an RTS pass; default), "
+              "filter, prior, or a CSV of states (an estimates or truth file "
+              "with t and every state column, interpolated to the states)");
+DEFINE_string(solver, "fgs",
+              "fgs (Levenberg-Marquardt on the square-root system; default) "
+              "or ceres (Ceres's Levenberg-Marquardt, a reference)");
+DEFINE_int32(max_iterations, 200,
+             "solver iterations at most, per stage (1 to 10000)");
+DEFINE_int32(threads, 1, "threads for --solver=ceres (1 to 64)");
 DEFINE_bool(
     allow_unconverged, false,
     "write the result, with a warning, even if the solver did not converge");
-DEFINE_bool(progress, false, "log every solver iteration");
+DEFINE_bool(quiet, false, "no progress lines");
 
 int main(int argc, char** argv) {
   fgs::InitProgram(
       "Batch-smooths a measurement log: the maximum a posteriori trajectory, "
-      "biases and scales, and the marginal covariance of every state.\n"
+      "biases and scales, the marginal covariance of every state, and how "
+      "well the model fits each sensor.\n"
       "usage: fgs_smooth --setup=setup.yaml --log=log.csv --out=estimates.csv "
       "[--biases_out=biases.csv]",
       &argc, &argv);
@@ -43,9 +44,14 @@ int main(int argc, char** argv) {
   if (s.ok())
     s = fgs::RequireFlags(
         {{"setup", FLAGS_setup}, {"log", FLAGS_log}, {"out", FLAGS_out}});
+  const bool guess_is_file = FLAGS_initial_guess != "smoother" &&
+                             FLAGS_initial_guess != "filter" &&
+                             FLAGS_initial_guess != "prior";
   if (s.ok()) {
     s = fgs::CheckOutputs(
-        {{"setup", FLAGS_setup}, {"log", FLAGS_log}},
+        {{"setup", FLAGS_setup},
+         {"log", FLAGS_log},
+         {"initial_guess", guess_is_file ? FLAGS_initial_guess : ""}},
         {{"out", FLAGS_out}, {"biases_out", FLAGS_biases_out}});
   }
   if (!s.ok()) return Fail(s);
@@ -56,17 +62,13 @@ int main(int argc, char** argv) {
     options.initial_guess = fgs::InitialGuess::kFilter;
   } else if (FLAGS_initial_guess == "prior") {
     options.initial_guess = fgs::InitialGuess::kPrior;
-  } else {
-    return Fail(fgs::Status::Error(
-        "--initial_guess must be smoother, filter or prior, not '" +
-        FLAGS_initial_guess + "'"));
   }
-  if (FLAGS_solver == "auto") {
-    options.solver = fgs::BatchSolver::kAuto;
+  if (FLAGS_solver == "fgs" || FLAGS_solver == "auto") {
+    options.solver = fgs::BatchSolver::kCore;
   } else if (FLAGS_solver == "ceres") {
     options.solver = fgs::BatchSolver::kCeres;
   } else {
-    return Fail(fgs::Status::Error("--solver must be auto or ceres, not '" +
+    return Fail(fgs::Status::Error("--solver must be fgs or ceres, not '" +
                                    FLAGS_solver + "'"));
   }
   if (FLAGS_max_iterations < 1 || FLAGS_max_iterations > 10000) {
@@ -78,19 +80,24 @@ int main(int argc, char** argv) {
   options.max_iterations = FLAGS_max_iterations;
   options.num_threads = FLAGS_threads;
   options.allow_unconverged = FLAGS_allow_unconverged;
-  options.progress = FLAGS_progress;
+  options.progress = fgs::ProgramProgress(FLAGS_quiet);
 
   fgs::Setup setup;
   if (s = fgs::LoadSetup(FLAGS_setup, &setup); !s.ok()) return Fail(s);
+  fgs::StateTable start;
+  if (guess_is_file) {
+    s = fgs::ReadStateTable(FLAGS_initial_guess, setup.state_dim(), &start);
+    if (!s.ok()) return Fail(s);
+    options.initial_states = &start;
+  }
   std::vector<fgs::Measurement> rows;
   if (s = fgs::ReadLog(FLAGS_log, setup, &rows); !s.ok()) return Fail(s);
   fgs::SmootherResult result;
   if (s = fgs::SmoothLog(setup, rows, FLAGS_log, options, &result); !s.ok())
     return Fail(s);
   if (!result.converged) {
-    std::cerr << "fgs_smooth: warning: " << FLAGS_log
-              << ": the solver did not converge (" << result.summary.message
-              << "); writing the unconverged estimates (--allow_unconverged)\n";
+    fgs::Warn(FLAGS_log + ": the solver " + result.message +
+              "; writing the unconverged estimates (--allow_unconverged)");
   }
   if (s = fgs::WriteEstimates(FLAGS_out, result.t, result.x, result.P); !s.ok())
     return Fail(s);
@@ -100,28 +107,20 @@ int main(int argc, char** argv) {
       return Fail(s);
     }
   }
-  std::cout << "smoothed " << result.t.size() << " states from " << rows.size()
-            << " rows in " << result.ceres_iterations
-            << " Ceres iterations and " << result.gauss_newton_passes
-            << " Gauss-Newton passes ("
-            << (result.converged ? "converged" : "NOT converged")
-            << "), final cost " << result.final_cost << "\n";
-  // Gated rows per sensor, with the log lines of the first few.
-  for (size_t i = 0; i < result.gated_per_sensor.size(); ++i) {
-    if (result.gated_per_sensor[i] == 0) continue;
-    std::cout << "gated " << result.gated_per_sensor[i] << " rows of sensor "
-              << setup.sensors[i].name << " (lines";
-    int listed = 0;
-    for (const auto& g : result.gated) {
-      if (g.sensor != static_cast<int>(i)) continue;
-      if (listed++ == 10) {
-        std::cout << " ...";
-        break;
-      }
-      std::cout << (listed > 1 ? ", " : " ") << g.line;
-    }
-    std::cout << ")\n";
+  std::cout << "smoothed " << result.num_states << " states from "
+            << rows.size() << " rows in " << result.iterations
+            << " iterations (" << (result.converged ? "converged" : "NOT converged")
+            << (result.used_ceres ? ", Ceres" : "") << "), cost "
+            << result.initial_cost << " -> " << result.final_cost << "\n";
+  if (result.start.rows_held_back > 0) {
+    std::cout << "the filter of the start held back "
+              << result.start.rows_held_back
+              << " rows its linearisation could not carry\n";
   }
+  for (const std::string& line : result.gated.Describe(setup.SensorNames())) {
+    std::cout << line << "\n";
+  }
+  fgs::PrintFit(result.fit);
   for (const fgs::ParameterEstimate& p : result.parameters) {
     if (p.t != result.t.front()) continue;  // random walks: see --biases_out
     std::cout << "  " << p.sensor << ":";

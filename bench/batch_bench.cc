@@ -50,7 +50,7 @@
 #include "solver/block_matrix.h"
 #include "solver/block_qr.h"
 #include "solver/initializer.h"
-#include "solver/kalman_rts.h"
+#include "tests/kalman_rts.h"
 #include "solver/linearization.h"
 
 namespace fgs {

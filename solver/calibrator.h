@@ -9,12 +9,15 @@
 //
 // are one parameter block each, shared by every log; each log has its own
 // states (and random-walk bias states). With a truth, the components it
-// gives are held at its times (problems/truth_constraints.h). The maximum a
-// posteriori estimate is found by Ceres; the covariance of each parameter
-// with the trajectories marginalised out is the parameter's diagonal block of
-// the inverse information matrix, from the square-root information form
-// (solver/block_qr.h) eliminated log by log in time order with the
-// parameters last, and its selected inverse (solver/block_matrix.h).
+// gives are held at its times (problems/truth_constraints.h). Each log is
+// started on its own: its filter (solver/initializer.h) with the
+// calibration at its prior, or its truth. The maximum a posteriori estimate
+// is found by the solver core (solve_stages.h: the trajectories first, with
+// the calibration held, then everything); the covariance of each parameter
+// with the trajectories marginalised out is the parameter's diagonal block
+// of the inverse information matrix, from the square-root information form
+// (core/block_qr.h) eliminated log by log in time order with the parameters
+// last, and its selected inverse.
 //
 // Observability is judged from the logs (and the parameters' own priors),
 // without the setup's prior on each log's first state: a parameter is not
@@ -49,6 +52,9 @@
 #include "problems/setup.h"
 #include "problems/status.h"
 #include "problems/trajectory.h"
+#include "solver/core/fit_report.h"
+#include "solver/core/gate.h"
+#include "solver/core/progress.h"
 
 namespace fgs {
 
@@ -57,9 +63,6 @@ namespace fgs {
 // (1/0.9^2 - 1 = 0.23): the estimate is mostly the prior.
 constexpr double kUnobservableStdRatio = 0.9;
 
-// An estimate more than this many prior std from its prior mean is warned
-// about (a Gaussian prior puts 6e-5 of its mass there).
-constexpr double kPriorConflict = 4.0;
 
 struct CalibrationLog {
   std::string path;               // names the log in messages
@@ -89,13 +92,15 @@ struct CalibratorOptions {
   // Write the result, with a warning, when the solver stops at
   // max_iterations without converging (CalibrationResult::converged).
   bool allow_unconverged = false;
-  int max_iterations = 100;   // solver iterations per solve
+  int max_iterations = 200;   // solver iterations per stage
   int max_noise_rounds = 50;  // rounds of solve and re-estimate
   // Stop re-estimating R when every std changes by less than this fraction
   // of its statistical uncertainty sqrt(1 / (2 dof)).
   double noise_tolerance = 0.1;
-  int num_threads = 1;
-  bool progress = true;  // glog: a line per log, per solver iteration
+  bool use_ceres = false;  // Ceres's Levenberg-Marquardt (a reference)
+  int num_threads = 1;     // Ceres only
+  // Progress lines for long runs (core/progress.h); null: none.
+  Progress* progress = nullptr;
 };
 
 // One calibrated bias or scale.
@@ -138,6 +143,7 @@ struct CalibrationResult {
   std::vector<std::string> unobservable;  // one message per parameter
   int iterations = 0;                     // solver iterations, all solves
   bool converged = true;                  // false only with allow_unconverged
+  std::string message;                    // the last solve's
   int solves = 0;
   int noise_rounds = 0;
   double final_cost = 0.0;
@@ -145,17 +151,10 @@ struct CalibrationResult {
   int num_rows = 0;
   // Rows that failed their sensor's chi-square gate (SensorSpec::gate) in
   // the first pass's filter of their log, and were left out of the
-  // calibration (and of --estimate_noise's residuals), by log and row.
-  struct GatedRow {
-    int log = 0;     // index into the logs
-    int row = 0;     // index into the log's sorted rows
-    int line = 0;    // line in the log
-    int sensor = 0;  // index into Setup::sensors
-    double nis = 0.0;
-    double threshold = 0.0;
-  };
-  std::vector<GatedRow> gated;
-  std::vector<int> gated_per_sensor;  // by Setup::sensors index
+  // calibration (and of --estimate_noise's residuals); GatedRow::source is
+  // the log's index.
+  GatedRows gated;
+  FitReport fit;  // at the solution
 };
 
 // Calibrates. Fails naming every unobservable parameter unless

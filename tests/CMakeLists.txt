@@ -2,10 +2,9 @@
 find_package(GTest REQUIRED)
 include(GoogleTest)
 
-add_library(fgs_test_util STATIC test_util.cc test_problems.cc)
+add_library(fgs_test_util STATIC test_util.cc test_problems.cc kalman_rts.cc)
 target_link_libraries(fgs_test_util PUBLIC fgs_solver GTest::gtest)
 target_compile_definitions(fgs_test_util PUBLIC
-  FGS_SHARED_DIR="${FGS_SHARED_DIR}"
   FGS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   FGS_BINARY_DIR="${PROJECT_BINARY_DIR}")
 
@@ -19,3 +18,11 @@ foreach(source ${FGS_TEST_SOURCES})
   gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_BINARY_DIR}
                        DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
 endforeach()
+
+# The independent simulator of the hard families (standard library and Eigen
+# only), for tests that link it, and a program that writes a case to a folder.
+add_library(fgs_hard_families STATIC hard_families.cc)
+target_include_directories(fgs_hard_families PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(fgs_hard_families PUBLIC Eigen3::Eigen)
+add_executable(make_hard_case make_hard_case.cc)
+target_link_libraries(make_hard_case PRIVATE fgs_hard_families)

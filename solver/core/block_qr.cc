@@ -1,4 +1,4 @@
-#include "solver/block_qr.h"
+#include "solver/core/block_qr.h"
 
 #include <algorithm>
 #include <cmath>
@@ -84,6 +84,26 @@ void BlockQr::Clear() {
   z_.setZero();
   column_norm2_.setZero();
   factorized_ = false;
+  has_input_marks_ = false;
+}
+
+void BlockQr::Restart() {
+  if (!has_input_marks_) {
+    input_groups_ = groups_.size();
+    input_group_blocks_ = group_blocks_.size();
+    input_data_ = data_.size();
+    has_input_marks_ = true;
+    return;
+  }
+  groups_.resize(input_groups_);
+  group_blocks_.resize(input_group_blocks_);
+  data_.resize(input_data_);
+  std::fill(head_.begin(), head_.end(), -1);
+  std::fill(tail_.begin(), tail_.end(), -1);
+  for (size_t g = 0; g < groups_.size(); ++g) {
+    groups_[g].next = -1;
+    Push(static_cast<int>(g));
+  }
 }
 
 int BlockQr::NewGroup(const int* blocks, int num_blocks, int rows, int width) {
@@ -117,7 +137,7 @@ Eigen::Map<const Eigen::MatrixXd> BlockQr::EntryMatrix(int j, int e) const {
 
 void BlockQr::AddRows(const std::vector<int>& blocks,
                       const std::vector<const double*>& jacobians,
-                      const double* r, int m) {
+                      const double* r, int m, int tag) {
   CHECK_EQ(blocks.size(), jacobians.size());
   if (blocks.empty()) return;
   // The distinct blocks, ascending (a block given twice has its Jacobians
@@ -136,6 +156,7 @@ void BlockQr::AddRows(const std::vector<int>& blocks,
   int width = 0;
   for (int k = 0; k < num_distinct; ++k) width += sizes_[distinct[k]];
   const int g = NewGroup(distinct, num_distinct, m, width);
+  groups_[g].tag = tag;
   double* a = &data_[groups_[g].data_at];  // column-major, zeroed
   auto column_of = [&](int block) {
     int col = 0;
@@ -165,11 +186,17 @@ void BlockQr::AddRows(const std::vector<int>& blocks,
   Push(g);
 }
 
-Status BlockQr::Factorize(const std::vector<std::string>& labels) {
+bool BlockQr::Factorize(const double* damping, int* bad_block,
+                        int* bad_component) {
+  CHECK(!has_input_marks_ || groups_.size() >= input_groups_)
+      << "rows added after a factorisation";
+  Restart();
   const int n = num_blocks();
+  factorized_ = false;
   entry_begin_.assign(n + 1, 0);
   entries_.clear();
   r_data_.clear();
+  z_.setZero();
   std::vector<int> cols, col_offset;
   std::vector<double> work;
   Eigen::VectorXd norms;
@@ -177,17 +204,14 @@ Status BlockQr::Factorize(const std::vector<std::string>& labels) {
     entry_begin_[j] = static_cast<int>(entries_.size());
     const int sj = sizes_[j];
     auto undetermined = [&](int component) {
-      const std::string label = j < static_cast<int>(labels.size())
-                                    ? labels[j]
-                                    : "block " + std::to_string(j);
-      return Status::Error(
-          label + " is not determined by the data and priors (component " +
-          std::to_string(component + 1) + ")");
+      if (bad_block != nullptr) *bad_block = j;
+      if (bad_component != nullptr) *bad_component = component;
+      return false;
     };
-    if (head_[j] < 0) return undetermined(0);
+    if (head_[j] < 0 && damping == nullptr) return undetermined(0);
     // The blocks these rows touch, and their column offsets in the stack.
-    cols.clear();
-    int rows = 0;
+    cols.assign(1, j);
+    int rows = damping != nullptr ? sj : 0;
     for (int g = head_[j]; g >= 0; g = groups_[g].next) {
       const Group& group = groups_[g];
       const int* b = &group_blocks_[group.blocks_at];
@@ -201,13 +225,18 @@ Status BlockQr::Factorize(const std::vector<std::string>& labels) {
       col_offset[c + 1] = col_offset[c] + sizes_[cols[c]];
     }
     const int width = col_offset.back();
-    // The stack [J r], column-major (leading dimension rows).
+    // The stack [J r], column-major (leading dimension rows): the damping
+    // rows of block j first, then the groups.
     work.assign(static_cast<size_t>(rows) * (width + 1), 0.0);
     double* const a = work.data();
     auto at = [&](int i, int c) -> double& {
       return a[static_cast<size_t>(c) * rows + i];
     };
     int row = 0;
+    if (damping != nullptr) {
+      for (int c = 0; c < sj; ++c) at(c, c) = damping[offsets_[j] + c];
+      row = sj;
+    }
     for (int g = head_[j]; g >= 0; g = groups_[g].next) {
       const Group& group = groups_[g];
       const int m = group.rows;
@@ -234,6 +263,14 @@ Status BlockQr::Factorize(const std::vector<std::string>& labels) {
     if (rows < sj) return undetermined(rows);
     HouseholderInPlace(rows, std::min(rows, width), width + 1, a);
     for (int c = 0; c < sj; ++c) {
+      if (damping != nullptr) {
+        // Regularised: only a pivot that vanishes (a column the rows and
+        // the damping both leave empty) or is not finite fails.
+        if (!(std::abs(at(c, c)) > 0.0) || !std::isfinite(at(c, c))) {
+          return undetermined(c);
+        }
+        continue;
+      }
       if (!(std::abs(at(c, c)) > 1e-9 * norms[c]) || norms[c] == 0.0) {
         return undetermined(c);
       }
@@ -283,7 +320,12 @@ Status BlockQr::Factorize(const std::vector<std::string>& labels) {
   }
   entry_begin_[n] = static_cast<int>(entries_.size());
   factorized_ = true;
-  return Status::Ok();
+  return true;
+}
+
+double BlockQr::SquaredZ() const {
+  CHECK(factorized_);
+  return z_.squaredNorm();
 }
 
 Eigen::VectorXd BlockQr::Step() const {
@@ -305,6 +347,87 @@ Eigen::VectorXd BlockQr::Step() const {
     dx.segment(offsets_[j], sj) = h;
   }
   return dx;
+}
+
+int BlockQr::num_input_groups() const {
+  return static_cast<int>(has_input_marks_ ? input_groups_ : groups_.size());
+}
+
+void BlockQr::InputRows(int group, const Eigen::VectorXd& dx,
+                        Eigen::VectorXd* r, Eigen::VectorXd* j_dx) const {
+  const Group& g = groups_[group];
+  const int m = g.rows;
+  const double* d = &data_[g.data_at];
+  r->resize(m);
+  j_dx->setZero(m);
+  for (int i = 0; i < m; ++i) (*r)[i] = d[static_cast<size_t>(g.width) * m + i];
+  int c = 0;
+  for (int k = 0; k < g.num_blocks; ++k) {
+    const int b = group_blocks_[g.blocks_at + k];
+    for (int e = 0; e < sizes_[b]; ++e, ++c) {
+      const double v = dx[offsets_[b] + e];
+      if (v == 0.0) continue;
+      for (int i = 0; i < m; ++i) {
+        (*j_dx)[i] += d[static_cast<size_t>(c) * m + i] * v;
+      }
+    }
+  }
+}
+
+Eigen::VectorXd BlockQr::TransposeTimes(
+    const std::vector<Eigen::VectorXd>& w_by_group) const {
+  Eigen::VectorXd out = Eigen::VectorXd::Zero(dim());
+  const int groups = num_input_groups();
+  for (int group = 0; group < groups; ++group) {
+    const Group& g = groups_[group];
+    const Eigen::VectorXd& w = w_by_group[group];
+    if (w.size() == 0) continue;
+    const int m = g.rows;
+    const double* d = &data_[g.data_at];
+    int c = 0;
+    for (int k = 0; k < g.num_blocks; ++k) {
+      const int b = group_blocks_[g.blocks_at + k];
+      for (int e = 0; e < sizes_[b]; ++e, ++c) {
+        double sum = 0.0;
+        for (int i = 0; i < m; ++i) sum += d[static_cast<size_t>(c) * m + i] * w[i];
+        out[offsets_[b] + e] += sum;
+      }
+    }
+  }
+  return out;
+}
+
+Eigen::VectorXd BlockQr::SolveNormal(const Eigen::VectorXd& b) const {
+  CHECK(factorized_);
+  // R^T y = b, j ascending: y_j = R_jj^-T (b_j - sum_{k<j} R_kj^T y_k),
+  // scattering each solved y_k into the later blocks of its row.
+  Eigen::VectorXd y = b;
+  for (int j = 0; j < num_blocks(); ++j) {
+    const int sj = sizes_[j];
+    auto yj = y.segment(offsets_[j], sj);
+    EntryMatrix(j, 0).transpose().triangularView<Eigen::Lower>().solveInPlace(
+        yj);
+    const int num_entries = entry_begin_[j + 1] - entry_begin_[j];
+    for (int e = 1; e < num_entries; ++e) {
+      const int i = entries_[entry_begin_[j] + e].block;
+      y.segment(offsets_[i], sizes_[i]).noalias() -=
+          EntryMatrix(j, e).transpose() * yj;
+    }
+  }
+  // R x = y, j descending.
+  Eigen::VectorXd x = Eigen::VectorXd::Zero(dim());
+  for (int j = num_blocks() - 1; j >= 0; --j) {
+    const int sj = sizes_[j];
+    Eigen::VectorXd h = y.segment(offsets_[j], sj);
+    const int num_entries = entry_begin_[j + 1] - entry_begin_[j];
+    for (int e = 1; e < num_entries; ++e) {
+      const int i = entries_[entry_begin_[j] + e].block;
+      h.noalias() -= EntryMatrix(j, e) * x.segment(offsets_[i], sizes_[i]);
+    }
+    EntryMatrix(j, 0).triangularView<Eigen::Upper>().solveInPlace(h);
+    x.segment(offsets_[j], sj) = h;
+  }
+  return x;
 }
 
 namespace {
@@ -420,22 +543,13 @@ void BlockQr::MarginalCovariances(std::vector<Eigen::MatrixXd>* covs) const {
   }
 }
 
-BlockLdlt BlockQr::ToLdlt() const {
+const double* BlockQr::CovarianceBlock(int j, int i) const {
   CHECK(factorized_);
-  BlockSymmetricMatrix factor(sizes_);
-  for (int j = 0; j < num_blocks(); ++j) {
-    const int sj = sizes_[j];
-    const auto rjj = EntryMatrix(j, 0).triangularView<Eigen::Upper>();
-    const Eigen::MatrixXd rjj_inv =
-        rjj.solve(Eigen::MatrixXd::Identity(sj, sj));
-    factor.At(j, j) = rjj_inv * rjj_inv.transpose();  // D_j^-1
-    const int num_entries = entry_begin_[j + 1] - entry_begin_[j];
-    for (int e = 1; e < num_entries; ++e) {
-      factor.At(entries_[entry_begin_[j] + e].block, j) =
-          (rjj_inv * EntryMatrix(j, e)).transpose();  // L_ij
-    }
+  if (sigma_.size() != r_data_.size() || j > i) return nullptr;
+  for (int e = entry_begin_[j]; e < entry_begin_[j + 1]; ++e) {
+    if (entries_[e].block == i) return &sigma_[entries_[e].data_at];
   }
-  return BlockLdlt::FromFactor(std::move(factor));
+  return nullptr;
 }
 
 }  // namespace fgs

@@ -1,4 +1,4 @@
-#include "solver/kalman_rts.h"
+#include "tests/kalman_rts.h"
 
 #include "Eigen/Cholesky"
 
@@ -6,7 +6,7 @@ namespace fgs {
 
 Status RunKalmanRts(const Setup& setup, const std::vector<Measurement>& rows,
                     KalmanResult* result) {
-  if (setup.state != StateType::kCv) {
+  if (std::string(setup.motion->name) != "cv") {
     return Status::Error("the Kalman reference needs a cv state");
   }
   for (const SensorSpec& s : setup.sensors) {
@@ -19,7 +19,7 @@ Status RunKalmanRts(const Setup& setup, const std::vector<Measurement>& rows,
     }
   }
   *result = KalmanResult();
-  const double q = setup.q;
+  const double q = setup.motion_noise[0];
   Eigen::Vector4d x = setup.prior_mean;
   Eigen::Matrix4d P = setup.prior_cov;
   Eigen::Matrix<double, 2, 4> H = Eigen::Matrix<double, 2, 4>::Zero();

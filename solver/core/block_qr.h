@@ -15,9 +15,15 @@
 // Householder QR. The first size_j rows are block row j of R (with z_j); the
 // rest, free of block j, go on as a row group to the next block they touch.
 // In time order this is linear in the number of states.
+//
+// Damping (Levenberg-Marquardt). Factorize(damping) solves
+//   min |r + J dx|^2 + |D dx|^2,   D = diag(damping),
+// by appending the rows of D to each block's stack. The rows added stay, so
+// the same linearisation is factorised again with another damping (a
+// rejected trust-region step costs a factorisation, not a linearisation).
 
-#ifndef FGS_SOLVER_BLOCK_QR_H_
-#define FGS_SOLVER_BLOCK_QR_H_
+#ifndef FGS_SOLVER_CORE_BLOCK_QR_H_
+#define FGS_SOLVER_CORE_BLOCK_QR_H_
 
 #include <string>
 #include <utility>
@@ -25,7 +31,6 @@
 
 #include "Eigen/Core"
 #include "problems/status.h"
-#include "solver/block_matrix.h"
 
 namespace fgs {
 
@@ -49,21 +54,40 @@ class BlockQr {
   void Clear();
 
   // Adds m rows r + sum_k J_k dx_{blocks[k]}; jacobians[k] is m x
-  // size(blocks[k]), row-major. Blocks may come in any order.
+  // size(blocks[k]), row-major. Blocks may come in any order. tag (e.g. the
+  // residual's index) names the rows for InputRows.
   void AddRows(const std::vector<int>& blocks,
                const std::vector<const double*>& jacobians, const double* r,
-               int m);
+               int m, int tag = -1);
 
-  // Factorises. Fails, naming the block by labels[j] and its least
-  // determined component, when block j is not determined by the rows (a
-  // diagonal of R_jj below 1e-9 of its column's norm).
-  Status Factorize(const std::vector<std::string>& labels);
+  // Factorises the rows added, with the damping rows diag(damping) (dim()
+  // values; null: none). May be called again, with another damping. Fails,
+  // with *bad_block and *bad_component (if given) naming it, when block j is
+  // not determined by the rows (a diagonal of R_jj below 1e-9 of its
+  // column's norm in the stack, or 1e-12 of its norm over all rows).
+  bool Factorize(const double* damping = nullptr, int* bad_block = nullptr,
+                 int* bad_component = nullptr);
 
-  // The Gauss-Newton step dx = -R^-1 z.
+  // The step dx = -R^-1 z (of the damped problem, if it was damped).
   Eigen::VectorXd Step() const;
+  // |z|^2: twice the decrease of the linearised cost over the step (the
+  // damped cost, if damped). Undamped, it is the squared Newton decrement
+  // g^T H^-1 g: the gradient in the posterior's own scale.
+  double SquaredZ() const;
+  // The squared norm of each column of J over the rows added.
+  const Eigen::VectorXd& ColumnNorms2() const { return column_norm2_; }
 
-  // H = R^T R as the block LDL^T that gives the selected inverse.
-  BlockLdlt ToLdlt() const;
+  // The rows added, group by group in the order they came: their tag, r,
+  // and J dx for a dx over every block.
+  int num_input_groups() const;
+  int input_tag(int group) const { return groups_[group].tag; }
+  void InputRows(int group, const Eigen::VectorXd& dx, Eigen::VectorXd* r,
+                 Eigen::VectorXd* j_dx) const;
+  // J^T w for w given group by group (w[group] has its rows).
+  Eigen::VectorXd TransposeTimes(
+      const std::vector<Eigen::VectorXd>& w_by_group) const;
+  // After Factorize: (R^T R)^-1 b, i.e. (J^T J + D^2)^-1 b.
+  Eigen::VectorXd SolveNormal(const Eigen::VectorXd& b) const;
 
   // The marginal covariance of every block: the diagonal blocks of
   // (R^T R)^-1, by the selected inverse on R's pattern, j descending, with
@@ -73,8 +97,11 @@ class BlockQr {
   // (R Sigma = R^-T, block row j, read in columns i > j and j). Sigma_ki for
   // k, i in N(j) lies in the pattern (N(j) is a clique of the filled graph),
   // so this is linear in the number of states in time order. The same
-  // blocks as ToLdlt().SelectedInverse(), without building either matrix.
   void MarginalCovariances(std::vector<Eigen::MatrixXd>* covs) const;
+  // After MarginalCovariances: the covariance Sigma_ji (size_j x size_i,
+  // column-major) of blocks j <= i that share a row of R (any two blocks a
+  // residual touches do), or null outside R's pattern.
+  const double* CovarianceBlock(int j, int i) const;
 
  private:
   // A group of rows over a few blocks: [J r] column-major, rows x (width + 1),
@@ -84,6 +111,7 @@ class BlockQr {
     int width = 0;
     int num_blocks = 0;
     int next = -1;         // the next pending group of the same first block
+    int tag = -1;
     size_t blocks_at = 0;  // in group_blocks_
     size_t data_at = 0;    // in data_
   };
@@ -95,6 +123,9 @@ class BlockQr {
   // Appends a group over blocks (ascending, given) with its data.
   int NewGroup(const int* blocks, int num_blocks, int rows, int width);
   void Push(int group);
+  // Puts the rows added back in the pending lists, dropping what an earlier
+  // factorisation made.
+  void Restart();
   Eigen::Map<const Eigen::MatrixXd> EntryMatrix(int j, int e) const;
 
   std::vector<int> sizes_;
@@ -117,6 +148,12 @@ class BlockQr {
   // block seen only in a fixed combination with an earlier one) is judged.
   Eigen::VectorXd column_norm2_;
   bool factorized_ = false;
+  // The groups and values the rows added occupy (the rest a factorisation
+  // made), once a factorisation has run.
+  size_t input_groups_ = 0;
+  size_t input_group_blocks_ = 0;
+  size_t input_data_ = 0;
+  bool has_input_marks_ = false;
   // MarginalCovariances' working copy of Sigma on R's pattern, kept for the
   // next call.
   mutable std::vector<double> sigma_;
@@ -124,4 +161,4 @@ class BlockQr {
 
 }  // namespace fgs
 
-#endif  // FGS_SOLVER_BLOCK_QR_H_
+#endif  // FGS_SOLVER_CORE_BLOCK_QR_H_

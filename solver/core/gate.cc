@@ -1,11 +1,13 @@
-#include "solver/gating.h"
+#include "solver/core/gate.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
 #include "Eigen/Cholesky"
 #include "Eigen/LU"
 #include "problems/metrics.h"
+#include "factors/motion_prediction.h"
 
 namespace fgs {
 namespace {
@@ -57,56 +59,33 @@ GateTest TestGateSqrtInformation(const Eigen::Ref<const Eigen::VectorXd>& r,
   return Finish(r, S, threshold);
 }
 
-GateTest TestGateAfterMotion(const ceres::CostFunction* motion,
-                             const double* x_a, int n,
-                             const ceres::CostFunction& row,
+GateTest TestGateAfterMotion(ceres::CostFunction* motion,
+                             const MotionModelInfo& model, double dt,
+                             const double* x_a, const ceres::CostFunction& row,
                              const std::vector<const double*>& blocks,
                              int predicted, const std::vector<bool>& is_free,
                              const Eigen::Ref<const Eigen::MatrixXd>& P,
-                             double threshold,
-                             std::vector<double>* x_predicted) {
+                             double threshold) {
   using RowMajor =
       Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  const int n = model.dim;
   GateTest failed;
   failed.nis = kInfinity;
   failed.threshold = threshold;
   failed.passed = false;
-  // The prediction x_t, F and Q.
-  Eigen::VectorXd xa = Eigen::Map<const Eigen::VectorXd>(x_a, n);
-  Eigen::VectorXd xt = xa;
-  Eigen::MatrixXd F = Eigen::MatrixXd::Identity(n, n);
-  Eigen::MatrixXd Q = Eigen::MatrixXd::Zero(n, n);
+  MotionPrediction prediction;
   if (motion != nullptr) {
-    Eigen::VectorXd r(n);
-    RowMajor a(n, n), b(n, n);
-    auto evaluate = [&]() {
-      const double* p[] = {xa.data(), xt.data()};
-      double* j[] = {a.data(), b.data()};
-      return motion->Evaluate(p, r.data(), j) && r.allFinite() &&
-             a.allFinite() && b.allFinite();
-    };
-    bool ok = evaluate();
-    for (int it = 0; ok && it < 6; ++it) {
-      const Eigen::VectorXd step = b.fullPivLu().solve(r);
-      if (!step.allFinite()) {
-        ok = false;
-        break;
-      }
-      xt -= step;
-      ok = evaluate();  // A, B at the new point
-      if (step.norm() <= 1e-12 * (1.0 + xt.norm())) break;
-    }
-    if (!ok) return failed;
-    const Eigen::MatrixXd b_inv = b.fullPivLu().inverse();
-    F = -b_inv * a;
-    Q = b_inv * b_inv.transpose();
+    if (!PredictMotion(motion, model, x_a, dt, &prediction)) return failed;
+  } else {
+    prediction.x = Eigen::Map<const Eigen::VectorXd>(x_a, n);
+    prediction.F = Eigen::MatrixXd::Identity(n, n);
+    prediction.Q = Eigen::MatrixXd::Zero(n, n);
   }
-  if (x_predicted != nullptr) x_predicted->assign(xt.data(), xt.data() + n);
   // The row's residual and Jacobians at [given blocks, x_t].
   const std::vector<int32_t>& sizes = row.parameter_block_sizes();
   const int m = row.num_residuals();
   std::vector<const double*> at = blocks;
-  at[predicted] = xt.data();
+  at[predicted] = prediction.x.data();
   std::vector<RowMajor> jac(blocks.size());
   std::vector<double*> jac_ptr(blocks.size(), nullptr);
   int dz = n;
@@ -123,35 +102,69 @@ GateTest TestGateAfterMotion(const ceres::CostFunction* motion,
   }
   Eigen::MatrixXd Jz(m, dz);
   const Eigen::MatrixXd Jt = jac[predicted];
-  Jz.leftCols(n) = Jt * F;
+  Jz.leftCols(n) = Jt * prediction.F;
   for (size_t i = 0, col = n; i < blocks.size(); ++i) {
     if (static_cast<int>(i) == predicted || !is_free[i]) continue;
     Jz.middleCols(col, sizes[i]) = jac[i];
     col += sizes[i];
   }
   if (!Jz.allFinite()) return failed;
-  Eigen::MatrixXd S = Jz * P * Jz.transpose() + Jt * Q * Jt.transpose();
+  Eigen::MatrixXd S =
+      Jz * P * Jz.transpose() + Jt * prediction.Q * Jt.transpose();
   S.diagonal().array() += 1.0;
   return Finish(r, S, threshold);
 }
 
-void RemoveGatedMeasurements(const std::vector<GatedMeasurement>& gated,
-                             FactorGraph* graph) {
-  if (gated.empty()) return;
-  std::vector<bool> remove(graph->measurements.size(), false);
-  for (const GatedMeasurement& g : gated) {
-    if (remove[g.measurement]) continue;
-    remove[g.measurement] = true;
-    graph->problem->RemoveResidualBlock(graph->measurements[g.measurement].id);
+void GatedRows::Add(const GatedRow& row) {
+  if (row.sensor >= static_cast<int>(count_.size())) {
+    count_.resize(row.sensor + 1, 0);
   }
-  size_t kept = 0;
-  for (size_t i = 0; i < graph->measurements.size(); ++i) {
-    if (remove[i]) continue;
-    if (kept != i)
-      graph->measurements[kept] = std::move(graph->measurements[i]);
-    ++kept;
+  if (keep_ < 0 || count_[row.sensor] < keep_) rows_.push_back(row);
+  ++count_[row.sensor];
+}
+
+int64_t GatedRows::total() const {
+  int64_t t = 0;
+  for (int64_t c : count_) t += c;
+  return t;
+}
+
+void GatedRows::SortByRow() {
+  std::stable_sort(rows_.begin(), rows_.end(),
+                   [](const GatedRow& a, const GatedRow& b) {
+                     return a.source != b.source ? a.source < b.source
+                                                 : a.row < b.row;
+                   });
+}
+
+std::vector<std::string> GatedRows::Describe(
+    const std::vector<std::string>& sensor_names,
+    const std::vector<std::string>& sources) const {
+  std::vector<std::string> lines;
+  for (size_t s = 0; s < count_.size(); ++s) {
+    if (count_[s] == 0) continue;
+    std::string text = "gated " + std::to_string(count_[s]) +
+                       " rows of sensor " +
+                       (s < sensor_names.size() ? sensor_names[s]
+                                                : std::to_string(s)) +
+                       " (lines";
+    int listed = 0;
+    for (const GatedRow& g : rows_) {
+      if (g.sensor != static_cast<int>(s)) continue;
+      if (listed == 10) {
+        text += " ...";
+        break;
+      }
+      text += listed++ > 0 ? ", " : " ";
+      if (sources.size() > 1 && g.source < static_cast<int>(sources.size())) {
+        text += sources[g.source] + ":";
+      }
+      text += std::to_string(g.line);
+    }
+    if (listed < count_[s] && listed < 10) text += " ...";
+    lines.push_back(text + ")");
   }
-  graph->measurements.resize(kept);
+  return lines;
 }
 
 }  // namespace fgs

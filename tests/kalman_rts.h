@@ -10,10 +10,11 @@
 //             xs_k = x_k + G_k (xs_{k+1} - x-_{k+1}),
 //             Ps_k = P_k + G_k (Ps_{k+1} - P-_{k+1}) G_k^T
 //
-// Rows at equal times update the same state, one after another.
+// Rows at equal times update the same state, one after another. It lives
+// with the tests: only they and the benchmarks use it.
 
-#ifndef FGS_SOLVER_KALMAN_RTS_H_
-#define FGS_SOLVER_KALMAN_RTS_H_
+#ifndef FGS_TESTS_KALMAN_RTS_H_
+#define FGS_TESTS_KALMAN_RTS_H_
 
 #include <vector>
 
@@ -36,4 +37,4 @@ Status RunKalmanRts(const Setup& setup, const std::vector<Measurement>& rows,
 
 }  // namespace fgs
 
-#endif  // FGS_SOLVER_KALMAN_RTS_H_
+#endif  // FGS_TESTS_KALMAN_RTS_H_

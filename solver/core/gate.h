@@ -18,19 +18,21 @@
 // joint covariance (leaving out a correlation or an uncertain bias makes S
 // too small and gates good rows).
 //
-// The batch smoother gates in its initial-guess filter (solver/initializer.h)
-// and removes the gated rows before the solve (RemoveGatedMeasurements); the
+// The batch smoother and the calibrator gate in the initial-guess filter
+// (solver/initializer.h) and leave the gated rows out of the solve; the
 // sliding window gates a row against its window's prediction before adding
-// its factor. Both count and report the gated rows.
+// its factor. All three record them as GatedRows.
 
-#ifndef FGS_SOLVER_GATING_H_
-#define FGS_SOLVER_GATING_H_
+#ifndef FGS_SOLVER_CORE_GATE_H_
+#define FGS_SOLVER_CORE_GATE_H_
 
+#include <cstdint>
+#include <string>
 #include <vector>
 
 #include "Eigen/Core"
 #include "ceres/cost_function.h"
-#include "problems/factor_graph.h"
+#include "factors/motion_registry.h"
 
 namespace fgs {
 
@@ -62,45 +64,60 @@ GateTest TestGateSqrtInformation(const Eigen::Ref<const Eigen::VectorXd>& r,
                                  double threshold);
 
 // The test of a row against a motion prediction, for a filter or window
-// that holds an estimate x_a at an earlier time (the sliding window's newest
-// state) and the row arrives at a later time t:
-//   x_t = the motion model's mean from x_a (motion residual r(x_a, x_t) = 0,
-//         by Newton's method), F = dx_t/dx_a = -B^-1 A, Q = B^-1 B^-T
-//         (A, B: the whitened motion residual's Jacobians);
+// that holds an estimate x_a at an earlier time and the row arrives at a
+// later time (x_t: motion_prediction.h, with F and Q):
 //   the row's cost over `blocks` (as passed to it: [state] or, integrated,
 //   [interval start, state], then bias, scale); blocks[predicted] is x_t
 //   (its pointer is ignored), the others are given at their values;
 //   z = [x_a, the blocks with is_free[i] (not the predicted one), in order],
 //   P its joint covariance (n + their sizes, square);
 //   J_z = [J_t F, J_free...],  S = J_z P J_z^T + J_t Q J_t^T + I.
-// motion == nullptr: t is x_a's own time (x_t = x_a, F = I, Q = 0).
-// *x_predicted (if given) receives x_t. A row or motion that cannot be
-// evaluated fails the gate (nis = +infinity).
-GateTest TestGateAfterMotion(const ceres::CostFunction* motion,
-                             const double* x_a, int n,
-                             const ceres::CostFunction& row,
+// motion == nullptr: the row is at x_a's own time (x_t = x_a, F = I, Q = 0).
+// A row or motion that cannot be evaluated fails the gate (nis = +infinity).
+GateTest TestGateAfterMotion(ceres::CostFunction* motion,
+                             const MotionModelInfo& model, double dt,
+                             const double* x_a, const ceres::CostFunction& row,
                              const std::vector<const double*>& blocks,
                              int predicted, const std::vector<bool>& is_free,
                              const Eigen::Ref<const Eigen::MatrixXd>& P,
-                             double threshold,
-                             std::vector<double>* x_predicted = nullptr);
+                             double threshold);
 
-// A row the batch smoother's filter gated.
-struct GatedMeasurement {
-  int measurement = 0;  // index into FactorGraph::measurements
+// A row a gate rejected.
+struct GatedRow {
+  int source = 0;  // the log (the calibrator's index)
+  int row = 0;     // index into the log's sorted rows
+  int line = 0;    // line in the log file
+  int sensor = 0;  // index into Setup::sensors
   double nis = 0.0;
   double threshold = 0.0;
 };
 
-// Removes the gated rows' residual blocks from the graph's problem, and their
-// entries from graph->measurements (so that every entry left is in the
-// problem). The blocks the rows touched stay. Fast only on a problem made
-// with Problem::Options::enable_fast_removal (BuildFactorGraph makes its own
-// problem so when some sensor has a gate); otherwise each removal scans the
-// problem.
-void RemoveGatedMeasurements(const std::vector<GatedMeasurement>& gated,
-                             FactorGraph* graph);
+// The rows the gates rejected in a run: counted per sensor, and the first
+// `keep` of each sensor kept (every one with keep < 0).
+class GatedRows {
+ public:
+  explicit GatedRows(int num_sensors = 0, int keep = -1)
+      : count_(num_sensors, 0), keep_(keep) {}
+  void Add(const GatedRow& row);
+  int64_t count(int sensor) const { return count_[sensor]; }
+  int64_t total() const;
+  const std::vector<int64_t>& per_sensor() const { return count_; }
+  // The rows kept, in the order they came.
+  const std::vector<GatedRow>& rows() const { return rows_; }
+  void SortByRow();
+  // One line per sensor with gated rows, "gated 3 rows of sensor radar
+  // (lines 12, 40, 97)", at most ten lines each (sources: the logs' names,
+  // named when there are several).
+  std::vector<std::string> Describe(
+      const std::vector<std::string>& sensor_names,
+      const std::vector<std::string>& sources = {}) const;
+
+ private:
+  std::vector<int64_t> count_;
+  std::vector<GatedRow> rows_;
+  int keep_;
+};
 
 }  // namespace fgs
 
-#endif  // FGS_SOLVER_GATING_H_
+#endif  // FGS_SOLVER_CORE_GATE_H_

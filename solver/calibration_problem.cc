@@ -1,0 +1,134 @@
+#include "solver/calibration_problem.h"
+
+#include "glog/logging.h"
+#include "solver/initializer.h"
+
+namespace fgs {
+
+std::vector<SharedBlock> FindSharedBlocks(const Setup& setup) {
+  std::vector<SharedBlock> blocks;
+  for (size_t s = 0; s < setup.sensors.size(); ++s) {
+    const SensorSpec& spec = setup.sensors[s];
+    for (bool is_scale : {false, true}) {
+      const ParameterSpec& p = is_scale ? spec.scale : spec.bias;
+      if (p.model != ParameterModel::kConstant || !p.estimated()) continue;
+      SharedBlock b;
+      b.sensor = static_cast<int>(s);
+      b.is_scale = is_scale;
+      b.dim = is_scale ? 1 : spec.type->dim;
+      b.target = !p.has_value;
+      b.name = "sensor '" + spec.name + "' " + (is_scale ? "scale" : "bias");
+      blocks.push_back(b);
+    }
+  }
+  return blocks;
+}
+
+JointProblem::JointProblem(const Setup& setup)
+    : shared_(setup),
+      gated_(static_cast<int>(setup.sensors.size())) {}
+
+int JointProblem::Block(const SharedBlock& b) const {
+  return b.is_scale ? shared_.scale_block[b.sensor]
+                    : shared_.bias_block[b.sensor];
+}
+
+double* JointProblem::Data(const SharedBlock& b) {
+  return b.is_scale ? &shared_.scale[b.sensor] : shared_.bias[b.sensor].data();
+}
+
+std::vector<int> JointProblem::StateBlocks() const {
+  std::vector<int> blocks;
+  for (const auto& g : graphs_) {
+    const std::vector<int> own = g->OrderedBlocks(/*include_constants=*/false);
+    blocks.insert(blocks.end(), own.begin(), own.end());
+  }
+  return blocks;
+}
+
+Status JointProblem::Build(const Setup& setup,
+                           const std::vector<CalibrationLog>& logs,
+                           const std::vector<SharedBlock>& shared_blocks,
+                           const std::set<int>& held, const JointProblem* warm,
+                           Progress* progress) {
+  const bool warm_ok = warm != nullptr && warm->graphs_.size() == logs.size();
+  if (warm_ok) {
+    for (const SharedBlock& b : shared_blocks) {
+      const std::vector<double>& from =
+          b.is_scale ? std::vector<double>(1, warm->shared_.scale[b.sensor])
+                     : warm->shared_.bias[b.sensor];
+      std::copy(from.begin(), from.end(), Data(b));
+    }
+  }
+  for (int h : held) {  // as if the data said nothing
+    const SharedBlock& b = shared_blocks[h];
+    const ParameterSpec& p = b.is_scale ? setup.sensors[b.sensor].scale
+                                        : setup.sensors[b.sensor].bias;
+    std::copy(p.value.data(), p.value.data() + b.dim, Data(b));
+  }
+  constraints_.resize(logs.size());
+  gated_measurements_.resize(logs.size());
+  for (size_t i = 0; i < logs.size(); ++i) {
+    const CalibrationLog& log = logs[i];
+    FactorGraphOptions o;
+    o.problem = &problem_;
+    o.shared = &shared_;
+    o.source = static_cast<int>(i);
+    if (log.has_truth) {
+      o.extra_times = TruthStateTimes(log.truth, setup.prior_t, log.rows);
+    }
+    auto graph = std::make_unique<FactorGraph>();
+    FGS_RETURN_IF_ERROR(
+        BuildFactorGraph(setup, log.rows, log.path, o, graph.get()));
+    FactorGraph& g = *graph;
+    const FactorGraph* before = warm_ok ? warm->graphs_[i].get() : nullptr;
+    if (before != nullptr && before->states.size() == g.states.size()) {
+      g.states = before->states;
+      for (size_t s = 0; s < g.sensors.size(); ++s) {
+        if (g.sensors[s].shared_bias == nullptr) {
+          g.sensors[s].bias_values = before->sensors[s].bias_values;
+        }
+      }
+      gated_measurements_[i] = warm->gated_measurements_[i];
+    } else {
+      // Each log on its own: its filter holds the calibration at its prior.
+      std::vector<GatedMeasurement> gated;
+      InitializeStates(InitialGuess::kSmoother, &g, &gated);
+      for (const GatedMeasurement& m : gated) {
+        gated_measurements_[i].push_back(m.measurement);
+        GatedRow row;
+        row.source = static_cast<int>(i);
+        row.row = g.measurements[m.measurement].row;
+        row.line = log.rows[row.row].line;
+        row.sensor = g.measurements[m.measurement].sensor;
+        row.nis = m.nis;
+        row.threshold = m.threshold;
+        gated_.Add(row);
+      }
+      if (log.has_truth) InitializeFromTruth(log.truth, &g);
+    }
+    for (int m : gated_measurements_[i]) {
+      problem_.residual(g.measurements[m].residual).active = false;
+    }
+    if (log.has_truth) {
+      ApplyTruth(log.truth, &g, &constraints_[i]);
+      if (before == nullptr) PredictFreeStates(constraints_[i], &g);
+    }
+    VLOG(1) << "log " << i + 1 << "/" << logs.size() << " " << log.path << ": "
+            << log.rows.size() << " rows, " << g.num_states() << " states";
+    if (progress != nullptr) {
+      progress->Update("starting the logs", [&]() {
+        return std::to_string(i + 1) + " of " + std::to_string(logs.size());
+      });
+    }
+    graphs_.push_back(std::move(graph));
+  }
+  if (warm_ok) gated_ = warm->gated_;
+  for (int h : held) {
+    const int block = Block(shared_blocks[h]);
+    if (block >= 0) problem_.parameter(block).constant = true;
+  }
+  return Status::Ok();
+}
+
+}  // namespace fgs

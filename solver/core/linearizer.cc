@@ -1,0 +1,201 @@
+#include "solver/core/linearizer.h"
+
+#include <cmath>
+
+#include "factors/angles.h"
+#include "glog/logging.h"
+#include "solver/core/robust_loss.h"
+
+namespace fgs {
+
+Ordering::Ordering(const LeastSquares& problem, std::vector<int> blocks)
+    : blocks_(std::move(blocks)),
+      position_(problem.num_parameter_blocks(), -1) {
+  offsets_.assign(1, 0);
+  for (size_t i = 0; i < blocks_.size(); ++i) {
+    const ParameterBlock& b = problem.parameter(blocks_[i]);
+    CHECK_EQ(position_[blocks_[i]], -1) << "a block ordered twice";
+    CHECK_GT(b.TangentSize(), 0) << "a held block ordered";
+    position_[blocks_[i]] = static_cast<int>(i);
+    sizes_.push_back(b.TangentSize());
+    offsets_.push_back(offsets_.back() + sizes_.back());
+  }
+}
+
+EvaluationFault EvaluateCost(const LeastSquares& problem, double* cost) {
+  std::vector<double> r;
+  *cost = 0.0;
+  for (int i = 0; i < problem.num_residual_blocks(); ++i) {
+    const ResidualBlock& res = problem.residual(i);
+    if (!res.active) continue;
+    r.resize(res.cost->num_residuals());
+    if (!problem.Evaluate(i, r.data(), nullptr)) {
+      return {i, "the residual is not finite"};
+    }
+    const double c =
+        RobustCost(res.loss, static_cast<int>(r.size()), r.data());
+    if (!std::isfinite(c)) return {i, "the cost is not finite"};
+    *cost += c;
+  }
+  return {};
+}
+
+EvaluationFault Linearize(const LeastSquares& problem, const Ordering& ordering,
+                          BlockQr* qr, double* cost,
+                          const std::vector<double>* weights) {
+  *cost = 0.0;
+  size_t values = 0;
+  for (int i = 0; i < problem.num_residual_blocks(); ++i) {
+    const ResidualBlock& res = problem.residual(i);
+    if (!res.active) continue;
+    int width = 1;
+    for (int k = 0; k < problem.num_blocks(i); ++k) {
+      width += problem.parameter(problem.blocks(i)[k]).size;
+    }
+    values += static_cast<size_t>(res.cost->num_residuals()) * width;
+  }
+  qr->Reserve(problem.num_residual_blocks(), values);
+  // Buffers reused across residuals: the full Jacobians as Ceres writes
+  // them (row-major), and the free columns of those with fixed components.
+  std::vector<double> r, jac, reduced;
+  std::vector<double*> jac_ptr;
+  std::vector<int> which, cols;
+  std::vector<const double*> used;
+  for (int i = 0; i < problem.num_residual_blocks(); ++i) {
+    const ResidualBlock& res = problem.residual(i);
+    if (!res.active) continue;
+    const int m = res.cost->num_residuals();
+    const int nb = problem.num_blocks(i);
+    const int* blocks = problem.blocks(i);
+    r.resize(m);
+    size_t size = 0, reduced_size = 0;
+    for (int k = 0; k < nb; ++k) {
+      const ParameterBlock& b = problem.parameter(blocks[k]);
+      if (ordering.position(blocks[k]) < 0) continue;
+      size += static_cast<size_t>(m) * b.size;
+      if (b.fixed != 0) reduced_size += static_cast<size_t>(m) * b.size;
+    }
+    jac.resize(size);
+    reduced.resize(reduced_size);
+    jac_ptr.assign(nb, nullptr);
+    which.clear();
+    cols.clear();
+    used.clear();
+    size = 0;
+    for (int k = 0; k < nb; ++k) {
+      if (ordering.position(blocks[k]) < 0) continue;
+      jac_ptr[k] = jac.data() + size;
+      size += static_cast<size_t>(m) * problem.parameter(blocks[k]).size;
+    }
+    if (!problem.Evaluate(i, r.data(), jac_ptr.data())) {
+      return {i, "the residual or its Jacobian is not finite"};
+    }
+    // The free columns; the robust loss then corrects them.
+    reduced_size = 0;
+    for (int k = 0; k < nb; ++k) {
+      if (jac_ptr[k] == nullptr) continue;
+      const ParameterBlock& b = problem.parameter(blocks[k]);
+      const int free = b.TangentSize();
+      double* j = jac_ptr[k];
+      if (b.fixed != 0) {
+        double* out = reduced.data() + reduced_size;
+        for (int row = 0; row < m; ++row) {
+          for (int c = 0, f = 0; c < b.size; ++c) {
+            if (!b.IsFixed(c)) out[row * free + f++] = j[row * b.size + c];
+          }
+        }
+        reduced_size += static_cast<size_t>(m) * free;
+        j = out;
+      }
+      which.push_back(ordering.position(blocks[k]));
+      cols.push_back(free);
+      used.push_back(j);
+    }
+    double c = 0.0;
+    if (res.loss != nullptr) {
+      std::vector<double*> mutable_used(used.size());
+      for (size_t k = 0; k < used.size(); ++k) {
+        mutable_used[k] = const_cast<double*>(used[k]);
+      }
+      c = ApplyRobustLoss(*res.loss, m, r.data(), mutable_used.data(),
+                          cols.data(), static_cast<int>(cols.size()));
+    } else {
+      for (int e = 0; e < m; ++e) c += 0.5 * r[e] * r[e];
+    }
+    if (!std::isfinite(c)) return {i, "the cost is not finite"};
+    *cost += c;
+    if (weights != nullptr && (*weights)[i] != 1.0) {
+      const double w = (*weights)[i];
+      for (double& v : r) v *= w;
+      for (size_t k = 0; k < used.size(); ++k) {
+        double* j = const_cast<double*>(used[k]);
+        for (int e = 0; e < m * cols[k]; ++e) j[e] *= w;
+      }
+    }
+    qr->AddRows(which, used, r.data(), m, i);
+  }
+  return {};
+}
+
+bool CurvatureAlong(const LeastSquares& problem, const Ordering& ordering,
+                    const BlockQr& qr, const Eigen::VectorXd& v, double* slope,
+                    double* gauss_newton, double* second) {
+  constexpr double h = 0.1;
+  *slope = *gauss_newton = *second = 0.0;
+  const std::vector<double> saved = SaveValues(problem, ordering);
+  ApplyStep(h * v, problem, ordering);
+  Eigen::VectorXd r0, jv, r1;
+  bool ok = true;
+  for (int g = 0; g < qr.num_input_groups(); ++g) {
+    qr.InputRows(g, v, &r0, &jv);
+    *slope += r0.dot(jv);
+    *gauss_newton += jv.squaredNorm();
+    const int i = qr.input_tag(g);
+    if (i < 0 || problem.residual(i).loss != nullptr) continue;
+    r1.resize(r0.size());
+    if (!problem.Evaluate(i, r1.data(), nullptr)) {
+      ok = false;
+      break;
+    }
+    *second += r0.dot(2.0 * (r1 - r0 - h * jv) / (h * h));
+  }
+  RestoreValues(saved, problem, ordering);
+  return ok;
+}
+
+std::vector<double> SaveValues(const LeastSquares& problem,
+                               const Ordering& ordering) {
+  std::vector<double> values;
+  values.reserve(ordering.dim());
+  for (int b : ordering.blocks()) {
+    const ParameterBlock& p = problem.parameter(b);
+    values.insert(values.end(), p.data, p.data + p.size);
+  }
+  return values;
+}
+
+void RestoreValues(const std::vector<double>& values,
+                   const LeastSquares& problem, const Ordering& ordering) {
+  size_t o = 0;
+  for (int b : ordering.blocks()) {
+    const ParameterBlock& p = problem.parameter(b);
+    std::copy(values.begin() + o, values.begin() + o + p.size, p.data);
+    o += p.size;
+  }
+}
+
+void ApplyStep(const Eigen::VectorXd& dx, const LeastSquares& problem,
+               const Ordering& ordering) {
+  for (int i = 0; i < ordering.num_blocks(); ++i) {
+    const ParameterBlock& p = problem.parameter(ordering.block(i));
+    const double* d = dx.data() + ordering.offset(i);
+    for (int c = 0, f = 0; c < p.size; ++c) {
+      if (p.IsFixed(c)) continue;
+      double v = p.data[c] + d[f++];
+      if (p.IsAngle(c)) v = WrapAngle(v);
+      p.data[c] = v;
+    }
+  }
+}
+
+}  // namespace fgs

@@ -1,0 +1,84 @@
+// Evaluation and linearisation of a LeastSquares problem over an ordering
+// of the blocks a solver moves: the one place where residual blocks are
+// evaluated, robust losses applied (robust_loss.h) and their rows handed to
+// the square-root solver (block_qr.h).
+
+#ifndef FGS_SOLVER_CORE_LINEARIZER_H_
+#define FGS_SOLVER_CORE_LINEARIZER_H_
+
+#include <vector>
+
+#include "Eigen/Core"
+#include "problems/least_squares.h"
+#include "solver/core/block_qr.h"
+
+namespace fgs {
+
+// The blocks a solver moves, in elimination order, each over its free
+// components (ParameterBlock::TangentSize). The others are held.
+class Ordering {
+ public:
+  Ordering(const LeastSquares& problem, std::vector<int> blocks);
+
+  int num_blocks() const { return static_cast<int>(blocks_.size()); }
+  // The problem's block at position i, and the position of a problem block
+  // (-1: held).
+  int block(int i) const { return blocks_[i]; }
+  int position(int problem_block) const { return position_[problem_block]; }
+  const std::vector<int>& blocks() const { return blocks_; }
+  const std::vector<int>& sizes() const { return sizes_; }
+  int offset(int i) const { return offsets_[i]; }
+  int dim() const { return offsets_.back(); }
+
+ private:
+  std::vector<int> blocks_;
+  std::vector<int> position_;
+  std::vector<int> sizes_;
+  std::vector<int> offsets_;
+};
+
+// Where an evaluation failed: the residual (-1: none) and what happened.
+struct EvaluationFault {
+  int residual = -1;
+  const char* what = "";
+  bool failed() const { return residual >= 0; }
+};
+
+// The cost sum rho(|r|^2) / 2 over the active residuals, or a fault.
+EvaluationFault EvaluateCost(const LeastSquares& problem, double* cost);
+
+// Adds the rows r + J dx of every active residual at the current point into
+// qr (made for ordering.sizes()): J over the free components of the
+// ordering's blocks, robust losses applied. *cost as EvaluateCost.
+// weights (optional, one per residual block) scale each block's rows.
+EvaluationFault Linearize(const LeastSquares& problem, const Ordering& ordering,
+                          BlockQr* qr, double* cost,
+                          const std::vector<double>* weights = nullptr);
+
+// Along a step v from the point qr was linearised at (its rows r + J dx):
+// *slope = r^T J v, the cost's derivative; *gauss_newton = |J v|^2; and
+// *second = r^T r_vv, the residuals' own curvature, with r_vv their second
+// derivative along v by finite differences,
+//   r_vv = 2 (r(x + h v) - r(x) - h J v) / h^2,   h = 0.1,
+// so that v^T H v = |J v|^2 + r^T r_vv (H the cost's Hessian). Rows with a
+// robust loss (corrected) count in slope and gauss_newton only. False if a
+// residual cannot be evaluated at x + h v. The problem's values are
+// restored.
+bool CurvatureAlong(const LeastSquares& problem, const Ordering& ordering,
+                    const BlockQr& qr, const Eigen::VectorXd& v, double* slope,
+                    double* gauss_newton, double* second);
+
+// The values of the ordering's blocks, and putting them back.
+std::vector<double> SaveValues(const LeastSquares& problem,
+                               const Ordering& ordering);
+void RestoreValues(const std::vector<double>& values,
+                   const LeastSquares& problem, const Ordering& ordering);
+
+// x += dx over the free components (dx in ordering offsets); angle
+// components wrapped to (-pi, pi].
+void ApplyStep(const Eigen::VectorXd& dx, const LeastSquares& problem,
+               const Ordering& ordering);
+
+}  // namespace fgs
+
+#endif  // FGS_SOLVER_CORE_LINEARIZER_H_

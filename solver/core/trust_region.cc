@@ -1,0 +1,253 @@
+#include "solver/core/trust_region.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+
+#include "glog/logging.h"
+
+namespace fgs {
+namespace {
+
+// The gain ratio a step must reach to be taken, and the one that shows the
+// quadratic model exact over the step's length.
+constexpr double kMinGainRatio = 1e-3;
+constexpr double kExactGainRatio = 0.99;
+// A Gauss-Newton step that gains less than this falls back to damping.
+constexpr double kPoorGainRatio = 0.25;
+constexpr double kMaxDamping = 1e16;
+// Below this the damping is no damping.
+constexpr double kMinDamping = 1e-12;
+// The most a step's true curvature may lengthen it.
+constexpr double kMaxStepScale = 4.0;
+// Rounds of holding the state-dependent noise at the solution.
+constexpr int kMaxNoiseRounds = 20;
+
+std::string Num(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%.4g", v);
+  return buf;
+}
+
+}  // namespace
+
+Status Minimize(LeastSquares* problem, const Ordering& ordering,
+                const TrustRegionOptions& options, TrustRegionSummary* summary,
+                std::unique_ptr<BlockQr>* factorization) {
+  LeastSquares& p = *problem;
+  *summary = TrustRegionSummary();
+  if (factorization != nullptr) factorization->reset();
+  const int dim = ordering.dim();
+  Eigen::VectorXd d2 = Eigen::VectorXd::Zero(dim);
+  Eigen::VectorXd damping(dim);
+  auto qr = std::make_unique<BlockQr>(ordering.sizes());
+  double cost = 0.0;
+  bool has_noise = false;
+  for (int i = 0; i < p.num_residual_blocks() && !has_noise; ++i) {
+    has_noise = p.residual(i).noise != nullptr && p.residual(i).active;
+  }
+  auto hold_noise = [&]() -> Status {
+    int failed = -1;
+    if (!p.HoldNoiseAtCurrentPoint(&failed)) {
+      return p.Fault(failed, "its noise cannot be evaluated at the estimate");
+    }
+    return Status::Ok();
+  };
+  bool undamped_current = false;  // qr holds an undamped factorisation
+  auto relinearize = [&]() -> Status {
+    undamped_current = false;
+    qr->Clear();
+    const EvaluationFault f = Linearize(p, ordering, qr.get(), &cost);
+    if (f.failed()) return p.Fault(f.residual, f.what);
+    ++summary->linearizations;
+    d2 = d2.cwiseMax(qr->ColumnNorms2());
+    return Status::Ok();
+  };
+  FGS_RETURN_IF_ERROR(hold_noise());
+  FGS_RETURN_IF_ERROR(relinearize());
+  summary->initial_cost = cost;
+  double lambda = options.initial_damping;
+  double lambda_keep = lambda;  // to fall back to from Gauss-Newton
+  double nu = 2.0;
+  // Gauss-Newton steps are tried until one fails; from then on the damping
+  // only shrinks gradually (a direction the data hardly determine, such as
+  // a heading at rest, makes them wild).
+  bool gauss_newton = true;
+  bool testing = false;  // an undamped factorisation only to test convergence
+  int noise_rounds = 0;
+  bool noise_settled = !has_noise;
+  std::vector<double> saved;
+  auto report = [&](double damping_used, bool accepted) {
+    if (!options.callback) return;
+    TrustRegionOptions::Iteration it;
+    it.iteration = summary->iterations;
+    it.cost = cost;
+    it.decrement = summary->decrement;
+    it.damping = damping_used;
+    it.accepted = accepted;
+    options.callback(it);
+  };
+  for (;;) {
+    if (summary->iterations >= options.max_iterations) {
+      summary->termination = TrustRegionSummary::Termination::kMaxIterations;
+      summary->message = "did not converge in " +
+                         std::to_string(options.max_iterations) +
+                         " iterations (Newton decrement " +
+                         Num(summary->decrement) + ")";
+      break;
+    }
+    ++summary->iterations;
+    const bool damped = lambda > 0.0;
+    if (damped) damping = (lambda * d2).cwiseSqrt();
+    int bad_block = -1, bad_component = 0;
+    undamped_current = false;
+    if (!qr->Factorize(damped ? damping.data() : nullptr, &bad_block,
+                       &bad_component)) {
+      summary->undetermined_block = ordering.block(bad_block);
+      summary->undetermined_component = bad_component;
+      return Status::Error(p.Label(ordering.block(bad_block)) +
+                           " is not determined by the data and priors "
+                           "(component " +
+                           std::to_string(bad_component + 1) + ")");
+    }
+    const double z2 = qr->SquaredZ();
+    Eigen::VectorXd dx = qr->Step();
+    if (!damped) {
+      undamped_current = true;
+      summary->decrement = std::sqrt(z2);
+      if (summary->decrement <= options.decrement_tolerance ||
+          0.5 * z2 <= options.relative_tolerance * cost) {
+        // Converged. The last Gauss-Newton step is taken unless it raises
+        // the cost beyond rounding.
+        saved = SaveValues(p, ordering);
+        ApplyStep(dx, p, ordering);
+        double trial = 0.0;
+        const EvaluationFault f = EvaluateCost(p, &trial);
+        if (!f.failed() && trial <= cost + 1e-14 * std::max(1.0, cost)) {
+          cost = trial;
+        } else {
+          RestoreValues(saved, p, ordering);
+        }
+        if (!noise_settled) {
+          // Converged with the noise held where it was: hold it here, and
+          // go on until holding it here changes the cost by nothing.
+          const double before = cost;
+          FGS_RETURN_IF_ERROR(hold_noise());
+          FGS_RETURN_IF_ERROR(relinearize());
+          if (std::abs(cost - before) <= options.relative_tolerance * cost) {
+            noise_settled = true;
+          } else if (++noise_rounds > kMaxNoiseRounds) {
+            summary->termination = TrustRegionSummary::Termination::kNoiseDrift;
+            summary->message =
+                "did not settle: holding the state-dependent noise at the "
+                "solution still changed the cost after " +
+                std::to_string(kMaxNoiseRounds) + " rounds";
+            break;
+          }
+          continue;
+        }
+        summary->termination = TrustRegionSummary::Termination::kConverged;
+        summary->message = "converged (Newton decrement " +
+                           Num(summary->decrement) + ")";
+        report(0.0, true);
+        break;
+      }
+      if (testing && !gauss_newton) {
+        // Only a test of convergence: back to damped steps, less damped
+        // (the damped step had become negligible).
+        testing = false;
+        lambda = lambda_keep / 10.0;
+        continue;
+      }
+    }
+    double predicted = 0.5 * z2;
+    if (damped) predicted += 0.5 * damping.cwiseProduct(dx).squaredNorm();
+    if (damped && predicted <= options.relative_tolerance * cost) {
+      // The damped step cannot lower the cost measurably: judge the point
+      // by the undamped system (no new linearisation).
+      lambda_keep = lambda;
+      lambda = 0.0;
+      testing = true;
+      continue;
+    }
+    testing = false;
+    // The true curvature along the step, |J v|^2 + r^T r_vv (the residuals'
+    // own second derivative), and the step scaled to the minimum of that
+    // quadratic along it. Where the residuals at the solution are not small
+    // against their curvature (a speed |v| at walking pace, a calibration
+    // still far off) the Gauss-Newton model's curvature is off by a factor,
+    // and its steps converge only linearly. A damped step is only
+    // shortened: the damping bounds its length.
+    double alpha = 1.0;
+    if (dx.allFinite()) {
+      double slope = 0.0, gn = 0.0, second = 0.0;
+      if (CurvatureAlong(p, ordering, *qr, dx, &slope, &gn, &second)) {
+        const double curvature = gn + second;
+        if (curvature > 0.0 && slope < 0.0) {
+          alpha = std::min(-slope / curvature, damped ? 1.0 : kMaxStepScale);
+          predicted = -alpha * slope - 0.5 * alpha * alpha * curvature;
+        }
+      }
+    }
+    dx *= alpha;
+    saved = SaveValues(p, ordering);
+    double rho = -std::numeric_limits<double>::infinity();
+    double trial = 0.0;
+    if (dx.allFinite() && predicted > 0.0) {
+      ApplyStep(dx, p, ordering);
+      const EvaluationFault f = EvaluateCost(p, &trial);
+      if (!f.failed() && std::isfinite(trial)) {
+        rho = (cost - trial) / predicted;
+      }
+    }
+    VLOG(1) << "iteration " << summary->iterations << ": cost " << cost
+            << ", trial " << trial << ", predicted " << predicted
+            << ", gain ratio " << rho << ", damping " << lambda
+            << ", step scale " << alpha;
+    if (rho >= kMinGainRatio) {
+      cost = trial;
+      if (!damped) {
+        if (rho < kPoorGainRatio) lambda = lambda_keep;
+      } else {
+        lambda_keep = lambda;  // the last damping whose step was taken
+        if (rho > kExactGainRatio) {
+          // The model is exact over the step: trust it much further.
+          lambda = gauss_newton ? 0.0 : lambda / 10.0;
+        } else {
+          lambda *= std::max(1.0 / 3.0, 1.0 - std::pow(2.0 * rho - 1.0, 3));
+        }
+        if (lambda < kMinDamping) lambda = 0.0;
+        nu = 2.0;
+      }
+      report(damped ? lambda : 0.0, true);
+      FGS_RETURN_IF_ERROR(relinearize());
+      continue;
+    }
+    RestoreValues(saved, p, ordering);
+    ++summary->rejected;
+    report(lambda, false);
+    if (!damped) {
+      gauss_newton = false;
+      lambda = std::max(lambda_keep, kMinDamping);
+      nu = 2.0;
+    } else {
+      lambda *= nu;
+      nu *= 2.0;
+    }
+    if (lambda > kMaxDamping) {
+      summary->termination = TrustRegionSummary::Termination::kCollapsed;
+      summary->message =
+          "no step lowers the cost: the trust region collapsed after " +
+          std::to_string(summary->iterations) + " iterations";
+      break;
+    }
+  }
+  summary->final_cost = cost;
+  if (factorization != nullptr && undamped_current) {
+    *factorization = std::move(qr);
+  }
+  return Status::Ok();
+}
+
+}  // namespace fgs

@@ -1,0 +1,275 @@
+#include "solver/filter_update.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "Eigen/Eigenvalues"
+#include "factors/angles.h"
+
+namespace fgs {
+namespace {
+
+constexpr int kMaxIterations = 10;
+constexpr int kMaxHalvings = 10;
+// A start a row's position gives is tried when the prediction lies more
+// than this many standard deviations from it.
+constexpr double kStartDistance = 3.0;
+// The linearisation error a used row may have at its inputs' sigma points,
+// in noise standard deviations; below kScreen at the screening points the
+// row passes without the full test.
+constexpr double kMaxLinearizationError = 1.0;
+constexpr double kScreen = 0.1;
+
+}  // namespace
+
+FilterUpdate::FilterUpdate(const FilterLayout& layout, const FactorGraph& graph)
+    : layout_(layout), graph_(graph), s_angle_(layout.s_dim(), false) {
+  const int n = layout.n();
+  for (int i = 0; i < n; ++i) s_angle_[i] = graph.motion->IsAngle(i);
+  for (size_t s = 0; s < graph.sensors.size(); ++s) {
+    const int c = layout.clone_of(static_cast<int>(s));
+    if (c < 0) continue;
+    for (int i = 0; i < n; ++i) s_angle_[c + i] = graph.motion->IsAngle(i);
+  }
+}
+
+Eigen::VectorXd FilterUpdate::Difference(const Eigen::VectorXd& a,
+                                         const Eigen::VectorXd& b) const {
+  Eigen::VectorXd d = a - b;
+  for (int i = 0; i < d.size(); ++i) {
+    if (s_angle_[i]) d[i] = WrapAngle(d[i]);
+  }
+  return d;
+}
+
+void FilterUpdate::Wrap(Eigen::VectorXd* s) const {
+  for (int i = 0; i < s->size(); ++i) {
+    if (s_angle_[i]) (*s)[i] = WrapAngle((*s)[i]);
+  }
+}
+
+bool FilterUpdate::Linearize(const std::vector<int>& rows,
+                             const Eigen::VectorXd& s) {
+  int m = 0;
+  for (int e : rows) {
+    m += graph_.problem->residual(graph_.measurements[e].residual)
+             .cost->num_residuals();
+  }
+  r_.resize(m);
+  J_.resize(m, layout_.dim());
+  int at = 0;
+  for (int e : rows) {
+    const MeasurementEntry& entry = graph_.measurements[e];
+    const int me =
+        graph_.problem->residual(entry.residual).cost->num_residuals();
+    if (!layout_.EvaluateRow(entry, s, r_.data() + at, J_.middleRows(at, me))) {
+      return false;
+    }
+    at += me;
+  }
+  return true;
+}
+
+double FilterUpdate::Merit(const std::vector<int>& rows,
+                           const Eigen::VectorXd& s,
+                           const Eigen::VectorXd& s_hat) {
+  const Eigen::VectorXd d = Difference(s, s_hat);
+  double merit = 0.5 * d.dot(pss_ldlt_.solve(d));
+  for (int e : rows) {
+    const MeasurementEntry& entry = graph_.measurements[e];
+    const int me =
+        graph_.problem->residual(entry.residual).cost->num_residuals();
+    row_r_.resize(me);
+    if (!layout_.EvaluateRow(entry, s, row_r_.data())) {
+      return std::numeric_limits<double>::infinity();
+    }
+    for (double v : row_r_) merit += 0.5 * v * v;
+  }
+  return std::isfinite(merit) ? merit
+                              : std::numeric_limits<double>::infinity();
+}
+
+double FilterUpdate::Iterate(const std::vector<int>& rows,
+                             const Eigen::VectorXd& s_hat,
+                             const Eigen::MatrixXd& P, Eigen::VectorXd* s) {
+  const int ds = layout_.s_dim();
+  double merit = Merit(rows, *s, s_hat);
+  for (int it = 0; it < kMaxIterations && std::isfinite(merit); ++it) {
+    if (!Linearize(rows, *s)) break;
+    const Eigen::VectorXd nu =
+        -r_ - J_.leftCols(ds) * Difference(s_hat, *s);
+    Eigen::MatrixXd S = J_ * P * J_.transpose();
+    S.diagonal().array() += 1.0;
+    const Eigen::LLT<Eigen::MatrixXd> llt(S);
+    if (llt.info() != Eigen::Success) break;
+    const Eigen::VectorXd k_nu =
+        P.topRows(ds) * (J_.transpose() * llt.solve(nu));
+    Eigen::VectorXd next = s_hat + k_nu;
+    Wrap(&next);
+    const Eigen::VectorXd step = Difference(next, *s);
+    double next_merit = Merit(rows, next, s_hat);
+    for (int h = 0; h < kMaxHalvings && !(next_merit <= merit); ++h) {
+      next = *s + std::pow(0.5, h + 1) * step;
+      Wrap(&next);
+      next_merit = Merit(rows, next, s_hat);
+    }
+    if (!(next_merit <= merit)) break;  // no step lowers the merit
+    const double moved = step.dot(pss_ldlt_.solve(step));
+    *s = next;
+    merit = next_merit;
+    if (moved < 1e-20) break;
+  }
+  return merit;
+}
+
+std::vector<Eigen::VectorXd> FilterUpdate::PositionStarts(
+    const std::vector<int>& rows, const Eigen::VectorXd& s_hat,
+    const Eigen::MatrixXd& P) {
+  std::vector<Eigen::VectorXd> starts;
+  const Eigen::Matrix2d position_cov = P.topLeftCorner(2, 2);
+  const Eigen::LDLT<Eigen::Matrix2d> ldlt(position_cov);
+  for (int e : rows) {
+    const MeasurementEntry& entry = graph_.measurements[e];
+    const SensorSpec& spec = graph_.setup->sensors[entry.sensor];
+    const SensorTypeInfo& type = *spec.type;
+    if (type.invert_position == nullptr) continue;
+    // y less the bias at its current value (a walk's in s).
+    double y[2];
+    for (int i = 0; i < type.dim; ++i) y[i] = entry.y[i];
+    const SensorBlocks& b = graph_.sensors[entry.sensor];
+    if (b.bias_model == ParameterModel::kRandomWalk) {
+      const auto& w = layout_.walks()[layout_.walk_of(entry.sensor)];
+      for (int i = 0; i < type.dim; ++i) y[i] -= s_hat[w.offset + i];
+    } else if (b.bias_model == ParameterModel::kConstant) {
+      const double* bias = b.bias(0);
+      for (int i = 0; i < type.dim; ++i) y[i] -= bias[i];
+    }
+    SensorContext context;
+    context.position[0] = spec.position[0];
+    context.position[1] = spec.position[1];
+    Eigen::Vector2d p;
+    if (!type.invert_position(y, context, p.data()) || !p.allFinite()) continue;
+    const Eigen::Vector2d d = p - s_hat.head<2>();
+    if (!(d.dot(ldlt.solve(d)) > kStartDistance * kStartDistance)) continue;
+    Eigen::VectorXd start = s_hat;
+    start.head<2>() = p;
+    starts.push_back(start);
+  }
+  return starts;
+}
+
+bool FilterUpdate::Linear(int row, const Eigen::VectorXd& s,
+                          const Eigen::MatrixXd& P) {
+  const MeasurementEntry& entry = graph_.measurements[row];
+  const int n = layout_.n();
+  // The row's inputs in s: the state, its interval start, its walk.
+  std::vector<int> inputs;
+  for (int i = 0; i < n; ++i) inputs.push_back(i);
+  if (entry.prev_state >= 0) {
+    const int c = layout_.clone_of(entry.sensor);
+    for (int i = 0; i < n; ++i) inputs.push_back(c + i);
+  }
+  const int w = layout_.walk_of(entry.sensor);
+  if (w >= 0) {
+    const auto& walk = layout_.walks()[w];
+    for (int i = 0; i < walk.size; ++i) inputs.push_back(walk.offset + i);
+  }
+  const int k = static_cast<int>(inputs.size());
+  Eigen::MatrixXd sub(k, k);
+  for (int a = 0; a < k; ++a) {
+    for (int b = 0; b < k; ++b) sub(a, b) = P(inputs[a], inputs[b]);
+  }
+  // L L^T = sub, by eigen-decomposition (sub may be near singular).
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(sub);
+  if (eig.info() != Eigen::Success) return false;
+  const Eigen::MatrixXd L =
+      eig.eigenvectors() *
+      eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal();
+  const int me = graph_.problem->residual(entry.residual).cost->num_residuals();
+  Eigen::VectorXd r0(me), r1(me);
+  Eigen::MatrixXd J(me, layout_.dim());
+  if (!layout_.EvaluateRow(entry, s, r0.data(), J)) return false;
+  Eigen::MatrixXd JL(me, k);
+  for (int a = 0; a < k; ++a) {
+    JL.col(a).setZero();
+    for (int b = 0; b < k; ++b) JL.col(a) += J.col(inputs[b]) * L(b, a);
+  }
+  // The error of the linearisation at s + sign * L u.
+  auto error = [&](const Eigen::VectorXd& u, double sign) {
+    Eigen::VectorXd moved = s;
+    const Eigen::VectorXd delta = L * u;
+    for (int a = 0; a < k; ++a) moved[inputs[a]] += sign * delta[a];
+    if (!layout_.EvaluateRow(entry, moved, r1.data())) {
+      return std::numeric_limits<double>::infinity();
+    }
+    Eigen::VectorXd e = r1 - r0 - sign * (JL * u);
+    const SensorTypeInfo& type = *graph_.setup->sensors[entry.sensor].type;
+    for (int i = 0; i < me; ++i) {
+      if (type.is_angle[i]) e[i] = WrapAngle(e[i]);
+    }
+    return e.lpNorm<Eigen::Infinity>();
+  };
+  const Eigen::VectorXd ones = Eigen::VectorXd::Ones(k) / std::sqrt(k);
+  if (std::max(error(ones, 1.0), error(ones, -1.0)) < kScreen) return true;
+  for (int a = 0; a < k; ++a) {
+    const Eigen::VectorXd u = Eigen::VectorXd::Unit(k, a);
+    if (std::max(error(u, 1.0), error(u, -1.0)) > kMaxLinearizationError) {
+      return false;
+    }
+  }
+  return true;
+}
+
+void FilterUpdate::Update(const std::vector<int>& rows, Eigen::VectorXd* s,
+                          Eigen::MatrixXd* P, Result* result) {
+  result->used.clear();
+  result->held_back.clear();
+  const int ds = layout_.s_dim();
+  const Eigen::VectorXd s_hat = *s;
+  const Eigen::MatrixXd P_hat = *P;
+  pss_ldlt_.compute(P_hat.topLeftCorner(ds, ds));
+  std::vector<int> use = rows;
+  for (int round = 0; round < 4 && !use.empty(); ++round) {
+    // The best of the starts.
+    Eigen::VectorXd best = s_hat;
+    double best_merit = Iterate(use, s_hat, P_hat, &best);
+    for (Eigen::VectorXd start : PositionStarts(use, s_hat, P_hat)) {
+      const double merit = Iterate(use, s_hat, P_hat, &start);
+      if (merit < best_merit) {
+        best_merit = merit;
+        best = start;
+      }
+    }
+    // The covariance with the Schmidt gain at the solution (Joseph form).
+    if (!Linearize(use, best)) break;
+    Eigen::MatrixXd S = J_ * P_hat * J_.transpose();
+    S.diagonal().array() += 1.0;
+    const Eigen::LLT<Eigen::MatrixXd> llt(S);
+    if (llt.info() != Eigen::Success) break;
+    const Eigen::MatrixXd K = (llt.solve(J_ * P_hat)).transpose();
+    Eigen::MatrixXd IKJ = -K * J_;
+    IKJ.diagonal().array() += 1.0;
+    const Eigen::MatrixXd P_post =
+        IKJ * P_hat * IKJ.transpose() + K * K.transpose();
+    if (!best.allFinite() || !P_post.allFinite()) break;
+    std::vector<int> keep, drop;
+    for (int e : use) (Linear(e, best, P_post) ? keep : drop).push_back(e);
+    if (drop.empty()) {
+      *s = best;
+      *P = 0.5 * (P_post + P_post.transpose());
+      result->used = use;
+      return;
+    }
+    result->held_back.insert(result->held_back.end(), drop.begin(),
+                             drop.end());
+    use = keep;
+  }
+  // Nothing usable: the prediction stands.
+  *s = s_hat;
+  *P = P_hat;
+  result->held_back = rows;
+  result->used.clear();
+}
+
+}  // namespace fgs

@@ -1,0 +1,84 @@
+// One update of the initial-guess filter (initializer.h) with the rows at
+// one state: the maximum a posteriori estimate of the prediction and the
+// rows, with step control, and the rows that its linearisation cannot carry
+// held back.
+//
+// The update is an iterated EKF (Gauss-Newton on the prediction and the
+// rows) in covariance form:
+//   nu = -r(s_i) - J_s (s^ - s_i),   S = J P J^T + I,   K = P J^T S^-1,
+//   s_{i+1} = s^ + K_s nu,
+// each iterate accepted only if it lowers the merit
+//   (s - s^)^T P_ss^-1 (s - s^) / 2 + |r(s)|^2 / 2,
+// else the step to it is halved (up to ten times).
+//
+// Starts: the prediction, and, where a row gives a position on its own
+// (gnss, a range-bearing inversion) that the prediction does not expect
+// (more than 3 standard deviations away), the prediction moved there; the
+// start that ends at the lower merit wins. A far-off prior then does not
+// decide which of the measurement's basins the filter falls into.
+//
+// Held back: a row is used only if its model is linear over the update's
+// posterior spread. With the posterior (s+, P+), L L^T the covariance of the
+// row's inputs, the linearisation error at the sigma points s+ +- L e_j,
+//   |r(s+ +- L e_j) - r(s+) -+ J L e_j|,
+// must stay within one noise standard deviation; else the row is held back
+// and the update redone without it. A wheel speed |v| with the direction of
+// v unknown, or a range with the bearing unknown, waits until other rows
+// have determined the state; the batch solve uses every row.
+
+#ifndef FGS_SOLVER_FILTER_UPDATE_H_
+#define FGS_SOLVER_FILTER_UPDATE_H_
+
+#include <vector>
+
+#include "Eigen/Cholesky"
+#include "Eigen/Core"
+#include "problems/factor_graph.h"
+#include "solver/filter_layout.h"
+
+namespace fgs {
+
+class FilterUpdate {
+ public:
+  FilterUpdate(const FilterLayout& layout, const FactorGraph& graph);
+
+  struct Result {
+    std::vector<int> used;       // measurement entries
+    std::vector<int> held_back;  // measurement entries
+  };
+  // Updates the prediction (s, P) with the rows (indices into
+  // graph.measurements) at one state.
+  void Update(const std::vector<int>& rows, Eigen::VectorXd* s,
+              Eigen::MatrixXd* P, Result* result);
+
+ private:
+  // Stacks the rows' residuals and Jacobians at s; false if one fails.
+  bool Linearize(const std::vector<int>& rows, const Eigen::VectorXd& s);
+  double Merit(const std::vector<int>& rows, const Eigen::VectorXd& s,
+               const Eigen::VectorXd& s_hat);
+  // The iterated update from `start`; returns its merit.
+  double Iterate(const std::vector<int>& rows, const Eigen::VectorXd& s_hat,
+                 const Eigen::MatrixXd& P, Eigen::VectorXd* s);
+  // Starts other than the prediction, from rows that give a position.
+  std::vector<Eigen::VectorXd> PositionStarts(const std::vector<int>& rows,
+                                              const Eigen::VectorXd& s_hat,
+                                              const Eigen::MatrixXd& P);
+  bool Linear(int row, const Eigen::VectorXd& s, const Eigen::MatrixXd& P);
+  // s - s^ with the angle components wrapped.
+  Eigen::VectorXd Difference(const Eigen::VectorXd& a,
+                             const Eigen::VectorXd& b) const;
+  void Wrap(Eigen::VectorXd* s) const;
+
+  const FilterLayout& layout_;
+  const FactorGraph& graph_;
+  std::vector<bool> s_angle_;
+  Eigen::LDLT<Eigen::MatrixXd> pss_ldlt_;
+  // Stacked rows at the last Linearize.
+  Eigen::VectorXd r_;
+  Eigen::MatrixXd J_;
+  std::vector<double> row_r_;
+};
+
+}  // namespace fgs
+
+#endif  // FGS_SOLVER_FILTER_UPDATE_H_

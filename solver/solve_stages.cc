@@ -1,0 +1,106 @@
+#include "solver/solve_stages.h"
+
+#include <cmath>
+#include <cstdio>
+
+#include "solver/ceres_solve.h"
+#include "solver/core/linearizer.h"
+#include "solver/core/trust_region.h"
+
+namespace fgs {
+namespace {
+
+std::string Num(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%.6g", v);
+  return buf;
+}
+
+// One stage: the core from the current values (after Ceres, with it).
+Status Stage(LeastSquares* problem, const std::vector<int>& blocks,
+             const std::string& name, const StagedSolveOptions& options,
+             StagedSolveResult* result, std::unique_ptr<BlockQr>* qr) {
+  const Ordering ordering(*problem, blocks);
+  int ceres_iterations = 0;
+  if (options.use_ceres) {
+    CeresSolveOptions co;
+    co.max_iterations = options.max_iterations;
+    co.num_threads = options.num_threads;
+    ceres::Solver::Summary summary;
+    FGS_RETURN_IF_ERROR(SolveWithCeres(problem, blocks, co, &summary));
+    ceres_iterations = static_cast<int>(summary.iterations.size()) - 1;
+    if (summary.termination_type != ceres::CONVERGENCE) {
+      result->converged = false;
+      result->message = "Ceres did not converge in " +
+                        std::to_string(ceres_iterations) + " iterations (" +
+                        summary.message + ")";
+      result->iterations += ceres_iterations;
+      result->final_cost = summary.final_cost;
+      return Status::Ok();
+    }
+  }
+  TrustRegionOptions to;
+  to.max_iterations = options.max_iterations;
+  if (options.progress != nullptr && options.progress->enabled()) {
+    Progress* progress = options.progress;
+    to.callback = [progress, name](const TrustRegionOptions::Iteration& it) {
+      progress->Update(name, [&]() {
+        return "iteration " + std::to_string(it.iteration) + ", cost " +
+               Num(it.cost) +
+               (it.decrement >= 0.0 ? ", Newton decrement " + Num(it.decrement)
+                                    : std::string());
+      });
+    };
+  }
+  TrustRegionSummary summary;
+  const Status solved = Minimize(problem, ordering, to, &summary, qr);
+  result->undetermined_block = summary.undetermined_block;
+  FGS_RETURN_IF_ERROR(solved);
+  result->iterations += summary.iterations + ceres_iterations;
+  result->linearizations += summary.linearizations;
+  result->converged = summary.converged();
+  result->message = summary.message;
+  result->final_cost = summary.final_cost;
+  return Status::Ok();
+}
+
+}  // namespace
+
+Status SolveInStages(LeastSquares* problem, const std::vector<int>& first,
+                     const std::vector<int>& all,
+                     const StagedSolveOptions& options,
+                     StagedSolveResult* result) {
+  *result = StagedSolveResult();
+  const Ordering ordering(*problem, all);
+  double cost = 0.0;
+  const EvaluationFault f = EvaluateCost(*problem, &cost);
+  if (f.failed()) return problem->Fault(f.residual, f.what);
+  result->initial_cost = cost;
+  std::unique_ptr<BlockQr> qr;
+  if (!first.empty() && first.size() != all.size()) {
+    FGS_RETURN_IF_ERROR(
+        Stage(problem, first, "solving the states", options, result, &qr));
+  }
+  FGS_RETURN_IF_ERROR(Stage(problem, all, "solving", options, result, &qr));
+  if (!options.compute_covariances) return Status::Ok();
+  if (qr == nullptr) {
+    // Not converged (or Ceres's answer): factorise at the final point.
+    qr = std::make_unique<BlockQr>(ordering.sizes());
+    double c = 0.0;
+    const EvaluationFault g = Linearize(*problem, ordering, qr.get(), &c);
+    if (g.failed()) return problem->Fault(g.residual, g.what);
+    int bad = -1, component = 0;
+    if (!qr->Factorize(nullptr, &bad, &component)) {
+      result->undetermined_block = ordering.block(bad);
+      return Status::Error(problem->Label(ordering.block(bad)) +
+                           " is not determined by the data and priors "
+                           "(component " +
+                           std::to_string(component + 1) + ")");
+    }
+  }
+  qr->MarginalCovariances(&result->covariances);
+  result->factorization = std::move(qr);
+  return Status::Ok();
+}
+
+}  // namespace fgs
