@@ -8,6 +8,20 @@
 
 namespace fgs {
 
+ceres::Solver::Options CeresOptions(const CeresSolveOptions& options) {
+  ceres::Solver::Options so;
+  so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
+  so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
+  so.max_num_iterations = options.max_iterations;
+  so.num_threads = options.num_threads;
+  so.function_tolerance = 1e-12;
+  so.gradient_tolerance = 1e-12;
+  so.parameter_tolerance = 1e-12;
+  so.logging_type =
+      options.log_iterations ? ceres::PER_MINIMIZER_ITERATION : ceres::SILENT;
+  return so;
+}
+
 Status SolveWithCeres(LeastSquares* problem, const std::vector<int>& blocks,
                       const CeresSolveOptions& options,
                       ceres::Solver::Summary* summary) {
@@ -47,16 +61,7 @@ Status SolveWithCeres(LeastSquares* problem, const std::vector<int>& blocks,
     cp.AddResidualBlock(r.cost.get(), const_cast<ceres::LossFunction*>(r.loss),
                         params);
   }
-  ceres::Solver::Options so;
-  so.linear_solver_type = ceres::SPARSE_NORMAL_CHOLESKY;
-  so.sparse_linear_algebra_library_type = ceres::SUITE_SPARSE;
-  so.max_num_iterations = options.max_iterations;
-  so.num_threads = options.num_threads;
-  so.function_tolerance = 1e-12;
-  so.gradient_tolerance = 1e-12;
-  so.parameter_tolerance = 1e-12;
-  so.logging_type =
-      options.log_iterations ? ceres::PER_MINIMIZER_ITERATION : ceres::SILENT;
+  const ceres::Solver::Options so = CeresOptions(options);
   ceres::Solve(so, &cp, summary);
   for (int b : blocks) {
     const ParameterBlock& pb = p.parameter(b);

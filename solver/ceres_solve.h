@@ -20,6 +20,10 @@ struct CeresSolveOptions {
   bool log_iterations = false;  // glog, one line per iteration
 };
 
+// The solver options of every ceres::Solve in fgs (the batch smoother's,
+// the calibrator's and the window's reference path).
+ceres::Solver::Options CeresOptions(const CeresSolveOptions& options);
+
 // Solves over `blocks` (problem block indices; the others are held) from
 // the current values, holding every state-dependent noise at the start.
 // Fails only when Ceres reports a failure; *summary says whether it

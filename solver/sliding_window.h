@@ -58,6 +58,7 @@
 #include "problems/log.h"
 #include "problems/setup.h"
 #include "problems/status.h"
+#include "solver/core/gate.h"
 #include "solver/window_latency.h"
 
 namespace fgs {
@@ -110,24 +111,20 @@ struct WindowCounters {
   // Block eliminations done by the window's factorisations (the others
   // were kept from the previous factorisation).
   int64_t eliminations = 0;
-  int64_t unconverged_steps = 0;  // stopped at max_iterations
+  // Steps that stopped at max_iterations, or at a Gauss-Newton step that
+  // did not lower the cost even when halved (rejected_steps counts those).
+  int64_t unconverged_steps = 0;
+  int64_t rejected_steps = 0;
   int64_t states_marginalized = 0;
 };
 
 // The chi-square gate's verdict on one row (setup key `gate: p`; the test
-// is solver/gating.h TestGateAfterMotion, see Push).
+// is solver/core/gate.h TestGateAfterMotion, see Push).
 struct WindowGateVerdict {
   bool tested = false;  // the sensor has a gate and the row reached it
   double nis = 0.0;     // r^T S^-1 r against the window's prediction
   double threshold = 0.0;
   bool passed = true;
-};
-
-// One sensor's gated rows.
-struct WindowGatedRows {
-  int64_t count = 0;
-  std::vector<int> lines;  // the log lines of the first kMaxLines
-  static constexpr int kMaxLines = 10;
 };
 
 class SlidingWindow {
@@ -190,8 +187,9 @@ class SlidingWindow {
   // The gate's verdict on the row of the last Push (tested false: its sensor
   // has no gate, or the row was dropped or rejected before the gate).
   const WindowGateVerdict& last_gate() const;
-  // The rows each sensor's gate rejected, by sensor (the setup's order).
-  const std::vector<WindowGatedRows>& gated_per_sensor() const;
+  // The rows the gates rejected: counted per sensor, the first ten of each
+  // kept (row: the index of the Push call).
+  const GatedRows& gated() const;
   // Per step: the Push() calls since the previous Process() and Process(),
   // wall clock; and their thread CPU time, if options.cpu_latency.
   const LatencyHistogram& latency() const;

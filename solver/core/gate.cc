@@ -6,8 +6,8 @@
 
 #include "Eigen/Cholesky"
 #include "Eigen/LU"
-#include "problems/metrics.h"
 #include "factors/motion_prediction.h"
+#include "problems/metrics.h"
 
 namespace fgs {
 namespace {
@@ -130,11 +130,10 @@ int64_t GatedRows::total() const {
 }
 
 void GatedRows::SortByRow() {
-  std::stable_sort(rows_.begin(), rows_.end(),
-                   [](const GatedRow& a, const GatedRow& b) {
-                     return a.source != b.source ? a.source < b.source
-                                                 : a.row < b.row;
-                   });
+  std::stable_sort(
+      rows_.begin(), rows_.end(), [](const GatedRow& a, const GatedRow& b) {
+        return a.source != b.source ? a.source < b.source : a.row < b.row;
+      });
 }
 
 std::vector<std::string> GatedRows::Describe(
@@ -143,25 +142,21 @@ std::vector<std::string> GatedRows::Describe(
   std::vector<std::string> lines;
   for (size_t s = 0; s < count_.size(); ++s) {
     if (count_[s] == 0) continue;
-    std::string text = "gated " + std::to_string(count_[s]) +
-                       " rows of sensor " +
-                       (s < sensor_names.size() ? sensor_names[s]
-                                                : std::to_string(s)) +
-                       " (lines";
+    std::string text =
+        "gated " + std::to_string(count_[s]) + " rows of sensor " +
+        (s < sensor_names.size() ? sensor_names[s] : std::to_string(s)) +
+        " (lines";
     int listed = 0;
     for (const GatedRow& g : rows_) {
       if (g.sensor != static_cast<int>(s)) continue;
-      if (listed == 10) {
-        text += " ...";
-        break;
-      }
+      if (listed == 10) break;
       text += listed++ > 0 ? ", " : " ";
       if (sources.size() > 1 && g.source < static_cast<int>(sources.size())) {
         text += sources[g.source] + ":";
       }
       text += std::to_string(g.line);
     }
-    if (listed < count_[s] && listed < 10) text += " ...";
+    if (listed < count_[s]) text += " ...";
     lines.push_back(text + ")");
   }
   return lines;
