@@ -227,7 +227,8 @@ struct SlidingWindow::Impl {
   Status Fault(const Factor& f, const std::string& what) const;
   // A motion factor whose noise depends on the state holds it at the
   // current point (factors/state_dependent_noise.h).
-  void HoldNoise(Factor* f);
+  // False if it has no such noise.
+  bool HoldNoise(Factor* f);
   // The window's cost at the current estimate (+infinity where a factor
   // cannot be evaluated).
   double TotalCost();
@@ -276,6 +277,7 @@ struct SlidingWindow::Impl {
   GatedRows gated;
   std::vector<double> gate_threshold;  // by sensor; < 0: not computed yet
 
+  bool any_held_noise = false;  // a factor's noise depends on the state
   // Linearisation scratch.
   std::vector<double*> jac_ptrs;
   std::vector<const double*> jac_const;
@@ -305,7 +307,10 @@ SlidingWindow::Impl::Impl(const Setup& s, const WindowOptions& o)
   gate_threshold.assign(setup.sensors.size(), -1.0);
   for (size_t i = 0; i < setup.sensors.size(); ++i) {
     sensors[i].loss.reset(MakeLoss(setup.sensors[i].loss));
-    sensors[i].tolerance = ShareTolerance(setup, setup.sensors[i]);
+    // The time resolution, not the batch graph's larger ct tolerances:
+    // which state a row would share under those depends on the rows still
+    // to come, and the window's graph must not depend on arrival order.
+    sensors[i].tolerance = setup.time_resolution;
     if (setup.sensors[i].type->num_states == 2) sensors[i].anchor = x0;
   }
   dirty = true;  // the prior's state has not been reported
@@ -388,15 +393,16 @@ Status SlidingWindow::Impl::Fault(const Factor& f,
                        Label(*f.blocks.back()));
 }
 
-void SlidingWindow::Impl::HoldNoise(Factor* f) {
-  if (f->kind != Factor::Kind::kMotion) return;
+bool SlidingWindow::Impl::HoldNoise(Factor* f) {
+  if (f->kind != Factor::Kind::kMotion) return false;
   auto* held = dynamic_cast<StateDependentNoise*>(f->cost.get());
-  if (held == nullptr) return;
+  if (held == nullptr) return false;
   params.resize(f->blocks.size());
   for (size_t k = 0; k < f->blocks.size(); ++k) {
     params[k] = f->blocks[k]->x.data();
   }
   held->SetNoiseReference(params.data());
+  return true;
 }
 
 double SlidingWindow::Impl::TotalCost() {
@@ -1021,6 +1027,9 @@ Status SlidingWindow::Impl::IsStale(Factor* f, bool* stale) {
   if (*stale || f->linear() || f->lin.free.empty()) return Status::Ok();
   const Linearization& lin = f->lin;
   const int m = f->cost->num_residuals();
+  // A noise that depends on the state moves with it: the linearisation is
+  // stale too when the noise at the current point changes the residual.
+  if (HoldNoise(f)) any_held_noise = true;
   params.resize(f->blocks.size());
   for (size_t k = 0; k < f->blocks.size(); ++k) {
     params[k] = f->blocks[k]->x.data();
@@ -1182,6 +1191,8 @@ Status SlidingWindow::Impl::Solve() {
       }
     }
     if (stale_count == 0) break;
+    // The cost to beat, with the noise where the stale tests moved it.
+    if (any_held_noise) cost = TotalCost();
     if (it + 1 >= options.max_iterations) {
       ++counters.unconverged_steps;
       break;

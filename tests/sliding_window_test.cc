@@ -22,7 +22,7 @@
 #include "problems/simulator.h"
 #include "problems/trajectory.h"
 #include "solver/batch_smoother.h"
-#include "solver/kalman_rts.h"
+#include "tests/kalman_rts.h"
 #include "tests/test_problems.h"
 #include "tests/test_util.h"
 
@@ -147,7 +147,7 @@ TEST(SlidingWindow, MatchesSharedExpectedFiltered) {
   // time late: a row arriving after a later time is still inside the window
   // (the window holds the newest N states plus the new one until the next
   // time completes it), so even a window of one state absorbs them.
-  const std::string dir = testing::SharedDir() + "/checks/linear_rts";
+  const std::string dir = testing::TestDataDir() + "/linear_rts";
   Problem p;
   ASSERT_TRUE(LoadSetup(dir + "/setup.yaml", &p.setup).ok());
   LogReader reader(dir + "/log.csv", p.setup);
@@ -414,9 +414,12 @@ TEST(SlidingWindow, NonlinearWindowWithPendingIntervalsTracksBatchFiltering) {
   windows.back().lag = 10.0;
   for (WindowOptions& o : windows) {
     o.linearization_tolerance = 1e-9;
-    o.max_iterations = 20;
+    // The ct noise is held at the estimate and moves with it, a fixed-point
+    // iteration that converges linearly: to 1e-9 it takes up to ~40 steps.
+    o.max_iterations = 60;
     const WindowRun run = RunWindow(p, o);
     EXPECT_EQ(run.counters.rows_dropped, 0);
+    EXPECT_EQ(run.counters.unconverged_steps, 0);
     double worst = 0.0;
     auto distance = [&](const WindowEstimate& e, const SmootherResult& batch) {
       const size_t i =
@@ -425,7 +428,8 @@ TEST(SlidingWindow, NonlinearWindowWithPendingIntervalsTracksBatchFiltering) {
       if (i >= batch.t.size()) return;
       Eigen::VectorXd d = e.x - batch.x[i];
       d[3] = WrapAngle(d[3]);
-      worst = std::max(worst, std::sqrt(d.dot(batch.P[i].ldlt().solve(d))));
+      const double dist = std::sqrt(d.dot(batch.P[i].ldlt().solve(d)));
+      worst = std::max(worst, dist);
       // Standard deviations within 10 %.
       for (int c = 0; c < 5; ++c) {
         EXPECT_NEAR(std::sqrt(e.P(c, c) / batch.P[i](c, c)), 1.0, 0.1)
@@ -502,12 +506,15 @@ TEST(SlidingWindow, InputFaultsNameTheLine) {
   s = window.Push(early);
   EXPECT_FALSE(s.ok());
   EXPECT_EQ(s.message().rfind("in.csv:9: time", 0), 0u) << s.message();
+  // A row within the time resolution of a state shares it (and is
+  // predicted to its own time): no state 1e-10 s away.
+  const int states_before = window.num_states();
   Measurement close = p.rows[0];
   close.t += 1e-10;
   close.line = 11;
-  s = window.Push(close);
-  EXPECT_FALSE(s.ok());
-  EXPECT_EQ(s.message().rfind("in.csv:11: time", 0), 0u) << s.message();
+  close.y[0] += 0.5;
+  EXPECT_TRUE(window.Push(close).ok());
+  EXPECT_EQ(window.num_states(), states_before);
   EXPECT_FALSE(ValidateWindowOptions(WindowOptions()).ok());
   WindowOptions both = Count(3);
   both.lag = 1.0;
@@ -557,7 +564,7 @@ void ExpectConsistent(const std::string& scenario, int window, double duration,
       EXPECT_NE(it, sim.t.end());
       Eigen::VectorXd err = e.x - sim.x[it - sim.t.begin()];
       for (int i = 0; i < n; ++i) {
-        if (StateIsAngle(p.setup.state, i)) err[i] = WrapAngle(err[i]);
+        if (p.setup.motion->IsAngle(i)) err[i] = WrapAngle(err[i]);
       }
       return Nees(err, e.P, all);
     };
@@ -600,7 +607,7 @@ TEST(SlidingWindowConsistency, BeaconsNeesInsideInterval) {
 // ------------------------------------------------------------------
 
 TEST(FgsWindow, ReproducesExpectedFilteredAndWritesEveryStateOnce) {
-  const std::string dir = testing::SharedDir() + "/checks/linear_rts";
+  const std::string dir = testing::TestDataDir() + "/linear_rts";
   const std::string tmp = testing::MakeTempDir();
   const auto r = testing::RunProgram(
       "fgs_window", "--setup=" + dir + "/setup.yaml --log=" + dir +

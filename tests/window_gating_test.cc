@@ -39,9 +39,9 @@
 #include "problems/simulator.h"
 #include "problems/trajectory.h"
 #include "solver/batch_smoother.h"
-#include "solver/gating.h"
-#include "solver/kalman_rts.h"
+#include "solver/core/gate.h"
 #include "solver/sliding_window.h"
+#include "tests/kalman_rts.h"
 #include "tests/test_problems.h"
 #include "tests/test_util.h"
 
@@ -98,7 +98,8 @@ class AugmentedKalman {
       F.topLeftCorner(4, 4) = CvMotionFactor::Transition(dt);
       z_ = F * z_;
       P_ = F * P_ * F.transpose();
-      P_.topLeftCorner(4, 4) += CvMotionFactor::ProcessNoise(dt, setup_.q);
+      P_.topLeftCorner(4, 4) +=
+          CvMotionFactor::ProcessNoise(dt, setup_.motion_noise[0]);
       t_ = t;
     }
   }
@@ -163,7 +164,7 @@ struct WindowRun {
   std::vector<WindowEstimate> rest;
   WindowEstimate newest;  // after the last Process()
   WindowCounters counters;
-  std::vector<WindowGatedRows> gated;
+  GatedRows gated;
   int max_states = 0;
 };
 
@@ -196,7 +197,7 @@ WindowRun RunWindow(const Problem& p, const WindowOptions& options, Mode mode,
   const Status s = window.WindowEstimates(&run.rest);
   EXPECT_TRUE(s.ok()) << s.message();
   run.counters = window.counters();
-  run.gated = window.gated_per_sensor();
+  run.gated = window.gated();
   return run;
 }
 
@@ -462,10 +463,13 @@ TEST(WindowGating, GatedRowAddsNoFactorNoStateAndNoBiasBlock) {
     EXPECT_FALSE(run.verdicts[first_biased].passed);
     EXPECT_FALSE(run.verdicts[alone].passed);
     EXPECT_GT(run.verdicts[alone].nis, 1e3);
-    ASSERT_EQ(run.gated.size(), 2u);
-    EXPECT_EQ(run.gated[0].count, 1);
-    EXPECT_EQ(run.gated[0].lines, std::vector<int>{p.rows[alone].line});
-    EXPECT_EQ(run.gated[1].lines, std::vector<int>{p.rows[first_biased].line});
+    ASSERT_EQ(run.gated.per_sensor().size(), 2u);
+    EXPECT_EQ(run.gated.count(0), 1);
+    std::vector<int> lines[2];
+    for (const GatedRow& g : run.gated.rows())
+      lines[g.sensor].push_back(g.line);
+    EXPECT_EQ(lines[0], std::vector<int>{p.rows[alone].line});
+    EXPECT_EQ(lines[1], std::vector<int>{p.rows[first_biased].line});
     // The window never saw them: the same states, the same numbers.
     ExpectIdentical(run.filtered, reference.filtered, what + " filtered");
     ExpectIdentical(run.departed, reference.departed, what + " departed");
@@ -503,24 +507,29 @@ TEST(WindowGating, IntegratedSensorsNextIntervalStartsAtTheGatedRow) {
   WindowOptions o;
   o.states = 100000;
   o.linearization_tolerance = 1e-10;
-  o.max_iterations = 20;
+  // The ct noise held at the estimate converges linearly (sliding_window_
+  // test.cc): 1e-10 takes up to ~40 iterations.
+  o.max_iterations = 60;
   const WindowRun run = RunWindow(p, o, Mode::kPerTime);
+  EXPECT_EQ(run.counters.unconverged_steps, 0);
   EXPECT_FALSE(run.verdicts[corrupted].passed);
   SmootherOptions so;
   so.initial_guess = InitialGuess::kFilter;
   SmootherResult batch;
   ASSERT_TRUE(SmoothLog(p.setup, p.rows, "log", so, &batch).ok());
-  ASSERT_EQ(batch.gated.size(), 1u);
-  EXPECT_EQ(batch.gated[0].row, corrupted);
+  ASSERT_EQ(batch.gated.total(), 1);
+  EXPECT_EQ(batch.gated.rows()[0].row, corrupted);
   EXPECT_EQ(run.counters.rows_gated, 1);
   ASSERT_EQ(run.rest.size(), batch.t.size());
   for (size_t k = 0; k < batch.t.size(); ++k) {
     ASSERT_EQ(run.rest[k].t, batch.t[k]);
     Eigen::VectorXd dx = run.rest[k].x - batch.x[k];
     dx[3] = WrapAngle(dx[3]);
-    ExpectNear(dx, Eigen::VectorXd::Zero(5), 2e-5,
+    // To 5e-5: each holds the ct noise at its own converged point (an
+    // interval started at the wrong state is off by 1e-1).
+    ExpectNear(dx, Eigen::VectorXd::Zero(5), 5e-5,
                "t=" + FormatDouble(batch.t[k]));
-    ExpectNear(run.rest[k].P, batch.P[k], 2e-5,
+    ExpectNear(run.rest[k].P, batch.P[k], 5e-5,
                "P at t=" + FormatDouble(batch.t[k]));
   }
 }

@@ -77,6 +77,7 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
   bool testing = false;  // an undamped factorisation only to test convergence
   int noise_rounds = 0;
   bool noise_settled = !has_noise;
+  int held_at_iteration = -1;  // the iteration count when last held
   std::vector<double> saved;
   auto report = [&](double damping_used, bool accepted) {
     if (!options.callback) return;
@@ -91,10 +92,9 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
   for (;;) {
     if (summary->iterations >= options.max_iterations) {
       summary->termination = TrustRegionSummary::Termination::kMaxIterations;
-      summary->message = "did not converge in " +
-                         std::to_string(options.max_iterations) +
-                         " iterations (Newton decrement " +
-                         Num(summary->decrement) + ")";
+      summary->message =
+          "did not converge in " + std::to_string(options.max_iterations) +
+          " iterations (Newton decrement " + Num(summary->decrement) + ")";
       break;
     }
     ++summary->iterations;
@@ -129,15 +129,20 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
         } else {
           RestoreValues(saved, p, ordering);
         }
+        // Converged at the first test after the noise was held at the
+        // last solution: the point is a fixed point of holding it, to the
+        // same tolerance.
+        if (!noise_settled && summary->iterations == held_at_iteration + 1) {
+          noise_settled = true;
+        }
         if (!noise_settled) {
           // Converged with the noise held where it was: hold it here, and
-          // go on until holding it here changes the cost by nothing.
-          const double before = cost;
+          // go on until the solution with it held here is this point.
           FGS_RETURN_IF_ERROR(hold_noise());
           FGS_RETURN_IF_ERROR(relinearize());
-          if (std::abs(cost - before) <= options.relative_tolerance * cost) {
-            noise_settled = true;
-          } else if (++noise_rounds > kMaxNoiseRounds) {
+          held_at_iteration = summary->iterations;
+          lambda = 0.0;  // the next iteration tests convergence first
+          if (++noise_rounds > kMaxNoiseRounds) {
             summary->termination = TrustRegionSummary::Termination::kNoiseDrift;
             summary->message =
                 "did not settle: holding the state-dependent noise at the "
@@ -148,8 +153,8 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
           continue;
         }
         summary->termination = TrustRegionSummary::Termination::kConverged;
-        summary->message = "converged (Newton decrement " +
-                           Num(summary->decrement) + ")";
+        summary->message =
+            "converged (Newton decrement " + Num(summary->decrement) + ")";
         report(0.0, true);
         break;
       }
