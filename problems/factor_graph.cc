@@ -65,7 +65,7 @@ void ChooseStates(const Setup& setup, const std::vector<Measurement>& rows,
     if (t - anchors.back() > resolution) anchors.push_back(t);
   }
   std::vector<double> row_time(rows.size());
-  std::vector<double> made;  // states started by rows
+  std::vector<double> made;   // states started by rows
   std::vector<size_t> later;  // rows of larger tolerances
   for (size_t i = 0; i < rows.size(); ++i) {
     if (tolerance[rows[i].sensor] > resolution) {
@@ -75,7 +75,8 @@ void ChooseStates(const Setup& setup, const std::vector<Measurement>& rows,
     const double t = rows[i].t;
     auto it = std::lower_bound(anchors.begin(), anchors.end(), t);
     double nearest = it == anchors.end() ? anchors.back() : *it;
-    if (it != anchors.begin() && std::abs(*(it - 1) - t) < std::abs(nearest - t))
+    if (it != anchors.begin() &&
+        std::abs(*(it - 1) - t) < std::abs(nearest - t))
       nearest = *(it - 1);
     if (std::abs(nearest - t) <= resolution) {
       row_time[i] = nearest;
@@ -95,7 +96,8 @@ void ChooseStates(const Setup& setup, const std::vector<Measurement>& rows,
     const double t = rows[i].t;
     auto it = states.lower_bound(t);
     double nearest = it == states.end() ? *states.rbegin() : *it;
-    if (it != states.begin() && std::abs(*std::prev(it) - t) < std::abs(nearest - t)) {
+    if (it != states.begin() &&
+        std::abs(*std::prev(it) - t) < std::abs(nearest - t)) {
       nearest = *std::prev(it);
     }
     if (std::abs(nearest - t) <= tolerance[rows[i].sensor]) {
@@ -148,9 +150,8 @@ std::vector<int> FactorGraph::OrderedBlocks(bool include_constants) const {
           walks[b.bias_state[j]].push_back(b.bias_block[j]);
         }
       }
-    } else if (b.bias_model == ParameterModel::kConstant &&
-               include_constants && b.num_bias_blocks() > 0 &&
-               moves(b.bias_block[0])) {
+    } else if (b.bias_model == ParameterModel::kConstant && include_constants &&
+               b.num_bias_blocks() > 0 && moves(b.bias_block[0])) {
       constants.push_back(b.bias_block[0]);
     }
     if (b.has_scale && include_constants && moves(b.scale_block)) {
@@ -459,8 +460,11 @@ Status Builder::Measurements() {
   for (size_t s = 0; s < setup_.sensors.size(); ++s) {
     losses[s] = problem_.OwnLoss(MakeLoss(setup_.sensors[s].loss));
   }
-  // Integrated types: the state and time of each sensor's previous row.
-  std::vector<int> last_state(setup_.sensors.size(), 0);
+  // Integrated types: the state and time of each sensor's previous row. A
+  // sensor's first row has none: it opens the first interval and is not a
+  // measurement itself (its interval's start is unknown; the prior's time
+  // may lie long before the sensor started).
+  std::vector<int> last_state(setup_.sensors.size(), -1);
   std::vector<double> last_t(setup_.sensors.size(), setup_.prior_t);
   std::vector<int> walk_index(setup_.sensors.size(), 0);
   graph_->measurements.clear();
@@ -480,14 +484,19 @@ Status Builder::Measurements() {
     double offset[2] = {0.0, m.t - graph_->times[e.state]};
     blocks.clear();
     if (spec.type->num_states == 2) {
+      if (last_state[m.sensor] < 0) {
+        last_state[m.sensor] = e.state;
+        last_t[m.sensor] = m.t;
+        continue;
+      }
       e.prev_state = last_state[m.sensor];
       dt = m.t - last_t[m.sensor];
       if (!(dt > 0.0)) {
         return Status::AtLine(
             log_path_, m.line,
             "sensor '" + spec.name + "' (" + spec.type->name +
-                ") measures over the interval since its previous row (or the "
-                "prior's time), and this row's interval is empty");
+                ") measures over the interval since its previous row, and "
+                "this row's interval is empty");
       }
       offset[0] = last_t[m.sensor] - graph_->times[e.prev_state];
       e.dt = dt;
@@ -513,6 +522,14 @@ Status Builder::Measurements() {
         Tag(ResidualKind::kMeasurement, m.sensor, e.row));
     graph_->measurements.push_back(e);
   }
+  // Sorted by state, as FactorGraph::measurements promises (the filter and
+  // the result walk them state by state): a row of a sensor with a larger
+  // share tolerance may share a state earlier than one a row before it
+  // made, so row order is not state order.
+  std::stable_sort(graph_->measurements.begin(), graph_->measurements.end(),
+                   [](const MeasurementEntry& a, const MeasurementEntry& b) {
+                     return a.state < b.state;
+                   });
   return Status::Ok();
 }
 

@@ -5,19 +5,23 @@
 #include <limits>
 
 #include "Eigen/Cholesky"
+#include "Eigen/LU"
 #include "factors/angles.h"
-#include "solver/core/gate.h"
 #include "factors/motion_prediction.h"
+#include "solver/core/gate.h"
 #include "solver/filter_layout.h"
 #include "solver/filter_update.h"
+#include "solver/start_position.h"
 
 namespace fgs {
 namespace {
 
 class Filter {
  public:
-  explicit Filter(FactorGraph* graph)
-      : graph_(*graph), layout_(graph), update_(layout_, *graph) {}
+  // fix: a position for the first state after the prior (start_position.h),
+  // or null.
+  explicit Filter(FactorGraph* graph, const PositionFix* fix = nullptr)
+      : graph_(*graph), layout_(graph), update_(layout_, *graph), fix_(fix) {}
 
   // Runs over the states, or those up to `until` only (then *nll, if
   // given, receives the rows' predictive negative log-likelihood).
@@ -29,6 +33,8 @@ class Filter {
 
  private:
   void Predict(int k);
+  // A linear update of the position by the fix.
+  void ApplyFix();
   // The rows of a gated sensor at this state that fail their gate.
   void Gate(size_t first, size_t last, std::vector<int>* rows,
             std::vector<GatedMeasurement>* gated);
@@ -41,6 +47,7 @@ class Filter {
   FactorGraph& graph_;
   FilterLayout layout_;
   FilterUpdate update_;
+  const PositionFix* fix_;
   Eigen::VectorXd s_;
   Eigen::MatrixXd P_;
   std::vector<double> gate_threshold_;
@@ -76,8 +83,7 @@ void Filter::Predict(int k) {
   }
   s_.head(n) = p.x;
   const int d = layout_.dim();
-  P_.topLeftCorner(n, n) =
-      p.F * P_.topLeftCorner(n, n) * p.F.transpose() + p.Q;
+  P_.topLeftCorner(n, n) = p.F * P_.topLeftCorner(n, n) * p.F.transpose() + p.Q;
   if (d > n) {
     P_.topRightCorner(n, d - n) = p.F * P_.topRightCorner(n, d - n);
     P_.bottomLeftCorner(d - n, n) = P_.topRightCorner(n, d - n).transpose();
@@ -217,6 +223,7 @@ void Filter::Forward(bool keep_for_smoothing,
       ++next;
     }
     if (k > 0) Predict(k);
+    if (k == 1 && fix_ != nullptr) ApplyFix();
     Gate(first, next, &rows, gated);
     if (nll != nullptr) *nll += PredictiveNll(rows);
     if (!rows.empty()) {
@@ -229,6 +236,20 @@ void Filter::Forward(bool keep_for_smoothing,
     ResetClones(first, next);
     Store(k);
   }
+}
+
+void Filter::ApplyFix() {
+  const int d = layout_.dim();
+  Eigen::MatrixXd H = Eigen::MatrixXd::Zero(2, d);
+  H(0, 0) = H(1, 1) = 1.0;
+  const Eigen::Matrix2d S = H * P_ * H.transpose() + fix_->cov;
+  const Eigen::MatrixXd K = P_ * H.transpose() * S.inverse();
+  const Eigen::Vector2d innovation = fix_->p - s_.head<2>();
+  const Eigen::VectorXd s = s_ + K * innovation;
+  const Eigen::MatrixXd P = P_ - K * H * P_;
+  if (!s.allFinite() || !P.allFinite()) return;
+  s_ = s;
+  P_ = 0.5 * (P + P.transpose());
 }
 
 void Filter::Backward() {
@@ -280,8 +301,7 @@ void MakeFinite(FactorGraph* graph) {
       x = graph->setup->prior_mean;
     } else {
       graph->motion->propagate(graph->state(k - 1),
-                               graph->times[k] - graph->times[k - 1],
-                               x.data());
+                               graph->times[k] - graph->times[k - 1], x.data());
     }
   }
   for (SensorBlocks& b : graph->sensors) {
@@ -303,21 +323,42 @@ constexpr double kUncertainAngleStd = 0.5;
 constexpr int kHypotheses = 8;
 constexpr double kHypothesisSeconds = 30.0;
 
-void ChooseUncertainAngles(FactorGraph* graph) {
+// Returns whether *fix was set.
+bool ChooseStartAndAngles(FactorGraph* graph, PositionFix* fix) {
   const Setup& setup = *graph->setup;
+  // The angles' uncertainty where the data begin: the prior's, carried by
+  // the motion model to the first state after it (a prior long before the
+  // first row, as a calibrated setup applied to a later drive has, knows
+  // the heading there hardly at all).
+  Eigen::MatrixXd P = setup.prior_cov;
+  if (graph->num_states() > 1) {
+    MotionPrediction p;
+    ceres::CostFunction* motion =
+        graph->problem->residual(graph->motion_residuals[0]).cost.get();
+    if (PredictMotion(motion, *graph->motion, graph->state(0),
+                      graph->times[1] - graph->times[0], &p) &&
+        p.F.allFinite() && p.Q.allFinite()) {
+      P = p.F * P * p.F.transpose() + p.Q;
+    }
+  }
+  const bool has_fix =
+      StartPositionFromRanges(*graph, P.topLeftCorner<2, 2>(), fix);
+  const PositionFix* start_fix = has_fix ? fix : nullptr;
   for (int c = 0; c < graph->dim; ++c) {
-    const double var = setup.prior_cov(c, c);
+    const double var = P(c, c);
     if (!graph->motion->IsAngle(c) ||
         !(var > kUncertainAngleStd * kUncertainAngleStd)) {
       continue;
     }
     const double mean = setup.prior_mean[c];
-    const double until = graph->times[0] + kHypothesisSeconds;
+    // The first kHypothesisSeconds of data (after the prior's time).
+    const double until =
+        graph->times[std::min(1, graph->num_states() - 1)] + kHypothesisSeconds;
     double best = mean, best_score = std::numeric_limits<double>::infinity();
     for (int h = 0; h < kHypotheses; ++h) {
       const double offset = WrapAngle(kTwoPi * h / kHypotheses);
       graph->state(0)[c] = WrapAngle(mean + offset);
-      Filter filter(graph);
+      Filter filter(graph, start_fix);
       double nll = 0.0;
       filter.Forward(false, nullptr, nullptr, until, &nll);
       const double score = nll + 0.5 * offset * offset / var;
@@ -328,6 +369,7 @@ void ChooseUncertainAngles(FactorGraph* graph) {
     }
     graph->state(0)[c] = best;
   }
+  return has_fix;
 }
 
 }  // namespace
@@ -360,8 +402,9 @@ void InitializeStates(InitialGuess guess, FactorGraph* graph,
     }
     return;
   }
-  ChooseUncertainAngles(graph);
-  Filter filter(graph);
+  PositionFix fix;
+  const bool has_fix = ChooseStartAndAngles(graph, &fix);
+  Filter filter(graph, has_fix ? &fix : nullptr);
   filter.Forward(guess == InitialGuess::kSmoother, gated, stats);
   if (guess == InitialGuess::kSmoother) filter.Backward();
   MakeFinite(graph);

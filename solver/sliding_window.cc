@@ -158,12 +158,15 @@ struct SlidingWindow::Impl {
     // Live random-walk bias blocks, by time (a suffix of the sensor's chain).
     std::vector<std::unique_ptr<Block>> walk;
     bool walk_marginalized = false;  // an earlier block of the chain is gone
-    // Integrated types: the state at this sensor's previous row (the prior's
-    // state before the first), where its next interval starts.
+    // Integrated types: the state at this sensor's latest row, where its
+    // next interval starts.
     Block* anchor = nullptr;
     bool has_rows = false;
     // How far from a state's time a row may be and still share it.
     double tolerance = 0.0;
+    // Integrated types: the earliest row, which opens the first interval.
+    double first_t = kNoTime;
+    Measurement first_row;
     double last_row_t = kNoTime;
     std::unique_ptr<ceres::LossFunction> loss;
   };
@@ -201,6 +204,9 @@ struct SlidingWindow::Impl {
   void Drop(const Measurement& m, const std::string& why);
   bool PassesGate(const Measurement& m, Block* prev, double start_t,
                   double state_t);
+  Status OpenInterval(const Measurement& m, double tolerance);
+  // A row's bias and scale blocks at its state.
+  std::vector<Block*> ParametersAt(int sensor, Block* state);
   bool Solved(const Block* b) const;
   bool IsAnchor(const Block* state) const;
 
@@ -311,7 +317,6 @@ SlidingWindow::Impl::Impl(const Setup& s, const WindowOptions& o)
     // which state a row would share under those depends on the rows still
     // to come, and the window's graph must not depend on arrival order.
     sensors[i].tolerance = setup.time_resolution;
-    if (setup.sensors[i].type->num_states == 2) sensors[i].anchor = x0;
   }
   dirty = true;  // the prior's state has not been reported
 }
@@ -785,6 +790,62 @@ Status SlidingWindow::Impl::Push(const Measurement& m) {
   return status;
 }
 
+// A sensor's earliest row has no previous row: it opens the first interval
+// and carries no factor (as in the batch graph). When a row earlier still
+// arrives, it opens the interval instead, and the former opening row
+// becomes a factor measuring from it.
+Status SlidingWindow::Impl::OpenInterval(const Measurement& m,
+                                         double tolerance) {
+  SensorState& ss = sensors[m.sensor];
+  const SensorSpec& spec = setup.sensors[m.sensor];
+  Block* state = FindOrInsertState(m.t, tolerance);
+  if (ss.has_rows) {
+    Block* later = NearestState(ss.first_t, tolerance);
+    if (later == nullptr) {
+      Drop(m, "the first interval of sensor '" + spec.name +
+                  "' has already been marginalised");
+      return Status::Ok();
+    }
+    if (later == state) {
+      return Status::AtLine(
+          options.source, m.line,
+          "sensor '" + spec.name + "' (" + spec.type->name +
+              ") measures over an interval, and this row lies within the "
+              "time resolution of the sensor's next row; rows of an "
+              "integrated sensor must be further apart");
+    }
+    AddMeasurement(ss.first_row, state, m.t, later,
+                   ParametersAt(ss.first_row.sensor, later));
+  } else {
+    ss.anchor = state;
+    ss.last_row_t = m.t;
+  }
+  // The bias random walk starts at the opening row, as the batch graph's
+  // chain does (its prior sits there).
+  if (spec.bias.model == ParameterModel::kRandomWalk) {
+    WalkBlock(m.sensor, state->t, state);
+  }
+  ss.has_rows = true;
+  ss.first_t = m.t;
+  ss.first_row = m;
+  ++counters.rows_used;
+  dirty = true;
+  return Status::Ok();
+}
+
+std::vector<Block*> SlidingWindow::Impl::ParametersAt(int sensor,
+                                                      Block* state) {
+  const SensorSpec& spec = setup.sensors[sensor];
+  std::vector<Block*> parameters;
+  if (spec.bias.model == ParameterModel::kConstant) {
+    parameters.push_back(ConstantBlock(sensor, false));
+  } else if (spec.bias.model == ParameterModel::kRandomWalk) {
+    parameters.push_back(WalkBlock(sensor, state->t, state));
+  }
+  if (spec.scale.enabled()) parameters.push_back(ConstantBlock(sensor, true));
+  return parameters;
+}
+
 Status SlidingWindow::Impl::PushRow(const Measurement& m) {
   const Clock::time_point start = Clock::now();
   ++counters.rows_pushed;
@@ -825,8 +886,8 @@ Status SlidingWindow::Impl::PushRow(const Measurement& m) {
     return Status::AtLine(
         options.source, m.line,
         "sensor '" + spec.name + "' (" + spec.type->name +
-            ") measures over the interval since its previous row (or the "
-            "prior's time), and this row's interval is empty");
+            ") measures over the interval since its previous row, and this "
+            "row's interval is empty");
   };
   // The state the row would share, if any (else it starts one at m.t).
   const Block* shared = NearestState(m.t, tolerance);
@@ -837,10 +898,17 @@ Status SlidingWindow::Impl::PushRow(const Measurement& m) {
   double start_t = kNoTime;
   Factor* split = nullptr;
   if (spec.type->num_states == 2) {
-    if (!ss.has_rows || m.t > ss.last_row_t) {
+    if (!ss.has_rows || m.t < ss.first_t) {
+      // The sensor's earliest row so far opens its first interval.
+      if (ss.has_rows && m.t == ss.first_t) return empty_interval();
+      FGS_RETURN_IF_ERROR(OpenInterval(m, tolerance));
+      push_seconds += SecondsSince(start);
+      return Status::Ok();
+    }
+    if (m.t > ss.last_row_t) {
       prev = ss.anchor;
-      start_t = ss.has_rows ? ss.last_row_t : setup.prior_t;
-    } else if (m.t == ss.last_row_t) {
+      start_t = ss.last_row_t;
+    } else if (m.t == ss.last_row_t || m.t == ss.first_t) {
       return empty_interval();
     } else {
       for (auto& f : factors) {
@@ -909,14 +977,7 @@ Status SlidingWindow::Impl::PushRow(const Measurement& m) {
   }
 
   Block* state = FindOrInsertState(m.t, tolerance);
-  std::vector<Block*> parameters;
-  if (spec.bias.model == ParameterModel::kConstant) {
-    parameters.push_back(ConstantBlock(m.sensor, false));
-  } else if (spec.bias.model == ParameterModel::kRandomWalk) {
-    parameters.push_back(WalkBlock(m.sensor, state->t, state));
-  }
-  if (spec.scale.enabled()) parameters.push_back(ConstantBlock(m.sensor, true));
-  AddMeasurement(m, prev, start_t, state, parameters);
+  AddMeasurement(m, prev, start_t, state, ParametersAt(m.sensor, state));
   // A later row whose interval this row splits now measures from here.
   if (split != nullptr) RestartInterval(split, state, m.t);
   if (spec.type->num_states == 2 && (!ss.has_rows || m.t > ss.last_row_t)) {
