@@ -1,7 +1,8 @@
 #!/bin/bash
 # Builds the test suite with AddressSanitizer and UndefinedBehaviorSanitizer
 # (-DFGS_SANITIZE=ON: every library, program and test) in build-asan and
-# runs it with CTest. The tests run the programs, so those are checked too.
+# runs it with CTest, except the slow Monte-Carlo tests. The tests run the
+# programs, so those are checked too.
 #
 # usage: scripts/sanitize.sh [ctest arguments...]   (e.g. -R BadInput)
 # Exits non-zero if the build fails or a test fails (a sanitizer report
@@ -26,4 +27,5 @@ make -C "$build" -j"$jobs" >"$build.make.log" 2>&1 ||
 export ASAN_OPTIONS=${ASAN_OPTIONS:-detect_leaks=1:abort_on_error=1:detect_stack_use_after_return=1:check_initialization_order=1:strict_init_order=1}
 export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}
 cd "$build"
-ctest --output-on-failure -j "$jobs" "$@"
+# The Monte-Carlo tests (label slow) ran once in the main suite.
+ctest --output-on-failure -j "$jobs" -LE slow "$@"

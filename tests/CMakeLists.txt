@@ -15,8 +15,15 @@ foreach(source ${FGS_TEST_SOURCES})
   target_link_libraries(${name} PRIVATE fgs_test_util GTest::gtest_main)
   # The programs a test runs must be built first.
   add_dependencies(${name} ${FGS_APPS})
+  # Monte-Carlo programs (*_mc_test.cc, monte_carlo_test.cc) carry the
+  # label `slow`: the sanitizer run leaves them out (ctest -LE slow).
+  set(labels "")
+  if(name MATCHES "_mc_test$" OR name STREQUAL "monte_carlo_test")
+    set(labels slow)
+  endif()
   gtest_discover_tests(${name} WORKING_DIRECTORY ${PROJECT_BINARY_DIR}
-                       DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 600)
+                       DISCOVERY_TIMEOUT 60
+                       PROPERTIES TIMEOUT 600 LABELS "${labels}")
 endforeach()
 
 # The independent simulator of the hard families (standard library and Eigen
