@@ -155,10 +155,17 @@ bool CtMotionFactor::PositionSqrtInformation(const double* xa,
                       b.dot(product_weight_ * a);
   const double c_ll = b.dot(speed_weight_ * b) + va.dot(heading_weight_ * va) +
                       a.dot(product_weight_ * a);
+  // The model-error floor: neither axis's variance below kMinAxisRatio of
+  // the other's (at rest the exact lateral variance is ~1e-8 of the
+  // along-track one, a factor 1e4 stiffer than any other in the graph).
+  const double floor_ll = kMinAxisRatio * c_aa - c_ll;
+  const double floor_aa = kMinAxisRatio * c_ll - c_aa;
+  const double add_ll = floor_ll > 0.0 ? floor_ll : 0.0;
+  const double add_aa = floor_aa > 0.0 ? floor_aa : 0.0;
   // e_axes = M e_world, M = [[c, s], [-s, c]]: C_world = M^T C_axes M.
   Eigen::Matrix2d m, axes;
   m << c, s, -s, c;
-  axes << c_aa, c_al, c_al, c_ll;
+  axes << c_aa + add_aa, c_al, c_al, c_ll + add_ll;
   const Eigen::Matrix2d world = m.transpose() * axes * m;
   if (!world.allFinite()) return false;
   Eigen::LLT<Eigen::Matrix2d> llt(world.inverse());

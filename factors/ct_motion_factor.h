@@ -75,6 +75,9 @@ namespace fgs {
 class CtMotionFactor {
  public:
   static constexpr int kNodes = 5;
+  // The smallest ratio of the position covariance's two axis variances
+  // (a model-error floor, docs/factors.md).
+  static constexpr double kMinAxisRatio = 1e-4;
   using NodeMatrix = Eigen::Matrix<double, kNodes, kNodes>;
 
   // The position whitening, world axes: held (at a reference) or not.
