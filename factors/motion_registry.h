@@ -30,6 +30,7 @@ struct MotionModelInfo {
   int dim = 0;
   bool has_heading = false;
   bool share_nearby_rows = false;
+  bool linear_motion = false;
   bool is_angle[kMaxStateDim] = {};
   std::vector<std::string> noise_names;  // the setup's `motion:` keys
 
@@ -44,8 +45,8 @@ struct MotionModelInfo {
   double (*along_track_q)(const double* noise) = nullptr;
   // The std the motion noise gives a quantity over dt (0: not one of this
   // state's).
-  double (*process_std)(const double* noise, Observes what, double dt) =
-      nullptr;
+  double (*process_std)(const double* noise, Observes what,
+                        double dt) = nullptr;
   // What integrated sensors integrate: the speed, and the heading (null
   // without one).
   double (*speed)(const double* x) = nullptr;

@@ -3,9 +3,11 @@
 //
 //   cv (constant velocity):  x = [p1 p2 v1 v2]
 //     dp/dt = v,  dv/dt = w,  w white, density q per axis.
-//   ct (coordinated turn):   x = [p1 p2 v phi omega]  (speed, heading, turn rate)
+//   ct (coordinated turn):   x = [p1 p2 v phi omega]  (speed, heading, turn
+//   rate)
 //     dp/dt = v [cos phi, sin phi],  dphi/dt = omega,
-//     dv/dt = w_v,  domega/dt = w_omega,  white, densities q_speed, q_turn_rate.
+//     dv/dt = w_v,  domega/dt = w_omega,  white, densities q_speed,
+//     q_turn_rate.
 //
 // A state type is a struct with
 //   kName, kDim, kIsAngle[i], kHasHeading   what the setup and the outputs see
@@ -16,6 +18,8 @@
 //                                           state a few microseconds away
 //   FromPositionVelocity(p, v, x)           a state at rest in the rest
 //   AlongTrackQ(noise)                      the density of the speed's noise
+//   kLinearMotion                           the mean motion is linear in x
+//                                           (the start smooths backward)
 //   kShareNearbyRows                        rows may share a state within a
 //                                           tolerance of their own (see
 //                                           problems/factor_graph.h)
@@ -56,6 +60,7 @@ struct CvState {
   static constexpr int kDim = 4;
   // Linear: states any distance apart are exact and harmless.
   static constexpr bool kShareNearbyRows = false;
+  static constexpr bool kLinearMotion = true;
   static constexpr bool kHasHeading = false;
   static constexpr bool kIsAngle[kDim] = {false, false, false, false};
   static constexpr int kNumNoise = 1;
@@ -86,7 +91,8 @@ struct CvState {
   }
   static double AlongTrackQ(const double* noise) { return noise[0]; }
   static double ProcessStd(const double* noise, Observes what, double dt) {
-    if (what == Observes::kPosition) return std::sqrt(noise[0] * dt * dt * dt / 3);
+    if (what == Observes::kPosition)
+      return std::sqrt(noise[0] * dt * dt * dt / 3);
     if (what == Observes::kVelocity) return std::sqrt(noise[0] * dt);
     return 0.0;
   }
@@ -116,6 +122,7 @@ struct CtState {
   // heading bilinearly: two states tens of milliseconds apart at rest make
   // the cost non-convex there.
   static constexpr bool kShareNearbyRows = true;
+  static constexpr bool kLinearMotion = false;
   static constexpr bool kHasHeading = true;
   static constexpr bool kIsAngle[kDim] = {false, false, false, true, false};
   static constexpr int kNumNoise = 2;

@@ -402,6 +402,15 @@ void InitializeStates(InitialGuess guess, FactorGraph* graph,
     }
     return;
   }
+  // The backward pass only where the motion is linear: for a nonlinear
+  // model (ct) its gain extrapolates with the filter's linearisation, and
+  // where the turn rate is high it leaves states whose heading disagrees
+  // with their displacement (a 60 000-row ct log then started in a basin
+  // the solver crossed at a few per cent per step). The forward pass's
+  // states each follow the motion model.
+  if (guess == InitialGuess::kSmoother && !graph->motion->linear_motion) {
+    guess = InitialGuess::kFilter;
+  }
   PositionFix fix;
   const bool has_fix = ChooseStartAndAngles(graph, &fix);
   Filter filter(graph, has_fix ? &fix : nullptr);
