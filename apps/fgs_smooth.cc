@@ -63,7 +63,7 @@ int main(int argc, char** argv) {
   } else if (FLAGS_initial_guess == "prior") {
     options.initial_guess = fgs::InitialGuess::kPrior;
   }
-  if (FLAGS_solver == "fgs" || FLAGS_solver == "auto") {
+  if (FLAGS_solver == "fgs") {
     options.solver = fgs::BatchSolver::kCore;
   } else if (FLAGS_solver == "ceres") {
     options.solver = fgs::BatchSolver::kCeres;
@@ -109,7 +109,8 @@ int main(int argc, char** argv) {
   }
   std::cout << "smoothed " << result.num_states << " states from "
             << rows.size() << " rows in " << result.iterations
-            << " iterations (" << (result.converged ? "converged" : "NOT converged")
+            << " iterations ("
+            << (result.converged ? "converged" : "NOT converged")
             << (result.used_ceres ? ", Ceres" : "") << "), cost "
             << result.initial_cost << " -> " << result.final_cost << "\n";
   if (result.start.rows_held_back > 0) {

@@ -128,7 +128,7 @@ Status Run() {
   const WindowCounters& c = window.counters();
   const LatencyHistogram& l = window.latency();
   std::cout << "processed " << c.rows_pushed << " rows in " << c.steps
-            << " steps (" << c.iterations << " linearisations, "
+            << " steps (" << c.iterations << " factorisations, "
             << c.unconverged_steps << " steps unconverged, " << c.rejected_steps
             << " of them at a step that did not descend); " << c.rows_dropped
             << " rows dropped as older than the window, " << c.rows_gated

@@ -15,7 +15,8 @@
 //   Speed, Velocity (and Heading, TurnRate) what measurement models read
 //   Propagate(x, dt, out)                   the mean motion over dt (either
 //                                           sign), for rows that share a
-//                                           state a few microseconds away
+//                                           state up to the share tolerance
+//                                           away (at most 0.5 s)
 //   FromPositionVelocity(p, v, x)           a state at rest in the rest
 //   AlongTrackQ(noise)                      the density of the speed's noise
 //   kLinearMotion                           the mean motion is linear in x

@@ -9,6 +9,7 @@
 #include "factors/linear_factor.h"
 #include "factors/whitening.h"
 #include "glog/logging.h"
+#include "problems/output_file.h"
 
 namespace fgs {
 namespace {
@@ -497,6 +498,15 @@ Status Builder::Measurements() {
             "sensor '" + spec.name + "' (" + spec.type->name +
                 ") measures over the interval since its previous row, and "
                 "this row's interval is empty");
+      }
+      if (e.prev_state == e.state) {
+        return Status::AtLine(
+            log_path_, m.line,
+            "sensor '" + spec.name + "' (" + spec.type->name +
+                ") measures over an interval, and this row shares the state "
+                "of its previous row (closer than the time resolution, " +
+                FormatDouble(setup_.time_resolution) +
+                " s); rows of an integrated sensor must be further apart");
       }
       offset[0] = last_t[m.sensor] - graph_->times[e.prev_state];
       e.dt = dt;

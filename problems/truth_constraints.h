@@ -5,12 +5,13 @@
 // The truth's times become states of the graph (FactorGraphOptions::
 // extra_times). At each of them the components the truth gives are held at
 // the truth's values, the others (e.g. speed and turn rate for a truth
-// t,x1,x2,x4 of a ct state) stay free: a ceres::SubsetManifold on the state
-// block, or the whole block held constant when the truth gives every
-// component. A state at a measurement time between two truth times is free;
-// the motion factors to its neighbours tie it to the truth, which is what
-// "interpolated by the motion model" means: its estimate is the motion
-// model's conditional mean given the truth on both sides (and the rows).
+// t,x1,x2,x4 of a ct state) stay free: the state block's fixed components
+// (LeastSquares, and a ceres::SubsetManifold on the Ceres path), or the
+// whole block held constant when the truth gives every component. A state at a
+// measurement time between two truth times is free; the motion factors to its
+// neighbours tie it to the truth, which is what "interpolated by the motion
+// model" means: its estimate is the motion model's conditional mean given the
+// truth on both sides (and the rows).
 
 #ifndef FGS_PROBLEMS_TRUTH_CONSTRAINTS_H_
 #define FGS_PROBLEMS_TRUTH_CONSTRAINTS_H_
@@ -70,7 +71,7 @@ void InitializeFromTruth(const StateTable& truth, FactorGraph* graph);
 // (its residual solved for zero by Newton's method) from the nearer of its
 // neighbours on the way from the truth state at each end, forward from the
 // earlier one up to the middle of the run, backward from the later one
-// beyond it. Two states microseconds apart (a range between odometry rows)
+// beyond it. Two states close together (a range between odometry rows)
 // are then consistent to rounding, where a linear interpolation would leave
 // a motion residual of 1e6 standard deviations and the solver would spend
 // its first iterations undoing it. Call after ApplyTruth.

@@ -3,7 +3,7 @@
 // point (docs/solver.md, "The start").
 //
 // Both passes read only the graph's cost functions:
-// - predict: the one motion prediction (core/motion_prediction.h);
+// - predict: the one motion prediction (factors/motion_prediction.h);
 // - update: the rows at a state, each a whitened residual r with Jacobian
 //   J, as an iterated EKF update with step control, starts from the
 //   positions the rows give, and rows the linearisation cannot carry held

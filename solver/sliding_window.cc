@@ -30,8 +30,7 @@ namespace {
 
 constexpr double kNoTime = -std::numeric_limits<double>::infinity();
 constexpr int kMaxDropWarnings = 100;
-constexpr int kKeptGatedRows = 10;     // per sensor, for the report
-constexpr double kMinTimeStep = 1e-9;  // as problems/log.cc
+constexpr int kKeptGatedRows = 10;  // per sensor, for the report
 // The gate's stand-in covariance for a parameter without a prior that no
 // processed row has informed yet (as the batch filter's,
 // solver/initializer.cc).
@@ -112,8 +111,8 @@ struct Factor {
   double t = kNoTime;
   Measurement row;  // kMeasurement
   // kMeasurement of an integrated sensor: the interval's start time (the
-  // previous row's, or the prior's), which may lie a little off the time
-  // of its start state blocks[0].
+  // sensor's previous row's), which may lie a little off the time of its
+  // start state blocks[0].
   double start_t = kNoTime;
   Linearization lin;
   // A LinearFactor: its linearisation is exact everywhere.
@@ -614,7 +613,7 @@ bool SlidingWindow::Impl::Solved(const Block* b) const {
          b->qr_index >= 0;
 }
 
-// Chi-square gating (setup key `gate`, solver/gating.h): the row against the
+// Chi-square gating (setup key `gate`, solver/core/gate.h): the row against the
 // prediction of the last step. z = [x_a, the row's free blocks but its
 // state], x_a the newest solved state at or before the row's time (the
 // prior's state, with the prior, before the first step); each block of z

@@ -15,7 +15,9 @@
 //   window.Process();  ... window.WindowEstimates(&rest);
 //
 // The graph is the batch smoother's (problems/factor_graph.h) restricted to
-// the window: a state at the prior's time and at every distinct row time,
+// the window: a state at the prior's time and at every row time more than
+// the setup's time_resolution from the states before it (a row within it
+// shares that state, predicted to its own time by the motion mean),
 // motion factors between consecutive states, the Ceres measurement costs,
 // random-walk bias states at their sensor's row times, constant biases and
 // scales for the whole run. Each Process() solves the window on its
@@ -35,7 +37,10 @@
 // estimate Jacobians): in a linear problem the window is then exactly the
 // Kalman filter (newest state) and the fixed-lag smoother (leaving state).
 //
-// Rows: a row at the time of a state in the window shares it; a row between
+// Rows: a row within time_resolution of a state in the window shares it
+// (the batch graph's larger ct share tolerances depend on rows still to
+// come, so the window does not use them); an integrated sensor's first row
+// opens its first interval and is no factor itself; a row between
 // two states of the window inserts a state (the motion factor between them is
 // replaced by two); a row older than the window's oldest state, or inside an
 // interval whose factor has already been marginalised, is dropped with a

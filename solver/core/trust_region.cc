@@ -145,8 +145,8 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
           if (++noise_rounds > kMaxNoiseRounds) {
             summary->termination = TrustRegionSummary::Termination::kNoiseDrift;
             summary->message =
-                "did not settle: holding the state-dependent noise at the "
-                "solution still changed the cost after " +
+                "did not settle: the solution with the state-dependent noise "
+                "held at it still moved after " +
                 std::to_string(kMaxNoiseRounds) + " rounds";
             break;
           }
@@ -243,7 +243,8 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
     if (lambda > kMaxDamping) {
       summary->termination = TrustRegionSummary::Termination::kCollapsed;
       summary->message =
-          "no step lowers the cost: the trust region collapsed after " +
+          "found no step that lowers the cost: the trust region collapsed "
+          "after " +
           std::to_string(summary->iterations) + " iterations";
       break;
     }

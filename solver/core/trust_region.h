@@ -22,7 +22,16 @@
 // max(1/3, 1 - (2 rho - 1)^3). The first step is always damped (lambda_0 =
 // 1e-4); once a step shows the model exact over its length (rho > 0.99),
 // lambda goes to 0 and the steps are Gauss-Newton steps, which converge
-// quadratically and land on the answer of a linear problem exactly.
+// quadratically and land on the answer of a linear problem exactly. Once a
+// Gauss-Newton step has failed, lambda is only divided by 10 instead (a
+// direction the data hardly determine makes them wild).
+//
+// Each step is scaled to the minimum, along it, of the true curvature
+// |J v|^2 + r^T r_vv (the residuals' own second derivative along v, by
+// differences; an undamped step at most 4 times): where the residuals are
+// large against their curvature the Gauss-Newton model's is off by a
+// factor, and unscaled steps converge only linearly. The predicted
+// decrease is then that of the scaled step on this curvature.
 //
 // Converged: at an undamped factorisation of the current linearisation, the
 // Newton decrement delta = |z| = sqrt(g^T H^-1 g), the gradient measured
@@ -37,12 +46,12 @@
 // State-dependent noise (the ct motion factor; factors/
 // state_dependent_noise.h) is held at the start, the solve runs to
 // convergence with it held, then it is held at the solution and the solve
-// goes on, until holding it at the solution changes the cost by less than
-// the relative tolerance: the fixed point where each factor is whitened by
-// the noise of the point it is linearised at. Moving the noise with every
-// step instead would change the cost between the steps it compares (by
-// orders of magnitude where a speed passes near 0), and the steps would
-// not converge.
+// goes on, until the first convergence test after holding it passes: the
+// fixed point where each factor is whitened by the noise of the point it
+// is linearised at (at most 20 rounds; then a failure, "did not settle").
+// Moving the noise with every step instead would change the cost between the
+// steps it compares (by orders of magnitude where a speed passes near 0), and
+// the steps would not converge.
 
 #ifndef FGS_SOLVER_CORE_TRUST_REGION_H_
 #define FGS_SOLVER_CORE_TRUST_REGION_H_
