@@ -5,6 +5,7 @@
 #include <cstdio>
 #include <limits>
 
+#include "Eigen/Cholesky"
 #include "glog/logging.h"
 
 namespace fgs {
@@ -79,6 +80,7 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
   bool noise_settled = !has_noise;
   int held_at_iteration = -1;  // the iteration count when last held
   std::vector<double> saved;
+  Eigen::VectorXd previous_step;  // the last accepted step
   auto report = [&](double damping_used, bool accepted) {
     if (!options.callback) return;
     TrustRegionOptions::Iteration it;
@@ -184,7 +186,15 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
     // still far off) the Gauss-Newton model's curvature is off by a factor,
     // and its steps converge only linearly. A damped step is only
     // shortened: the damping bounds its length.
+    //
+    // An undamped step is taken instead in the plane of the Gauss-Newton
+    // step d1 and the previous accepted step d2, at the minimum of the true
+    // quadratic there (curvatures along d1, d2 and d1 + d2 give the 2 x 2
+    // Hessian): where the neglected second-order term makes Gauss-Newton
+    // zig-zag (a large-residual calibration), the previous step carries
+    // the direction it keeps missing, as in a conjugate-gradient method.
     double alpha = 1.0;
+    double beta = 0.0;  // the previous step's share
     if (dx.allFinite()) {
       double slope = 0.0, gn = 0.0, second = 0.0;
       if (CurvatureAlong(p, ordering, *qr, dx, &slope, &gn, &second)) {
@@ -193,9 +203,36 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
           alpha = std::min(-slope / curvature, damped ? 1.0 : kMaxStepScale);
           predicted = -alpha * slope - 0.5 * alpha * alpha * curvature;
         }
+        if (!damped && previous_step.size() == dx.size() &&
+            std::isfinite(curvature)) {
+          double s2 = 0.0, gn2 = 0.0, second2 = 0.0;
+          double s12 = 0.0, gn12 = 0.0, second12 = 0.0;
+          const Eigen::VectorXd both = dx + previous_step;
+          if (CurvatureAlong(p, ordering, *qr, previous_step, &s2, &gn2,
+                             &second2) &&
+              CurvatureAlong(p, ordering, *qr, both, &s12, &gn12, &second12)) {
+            Eigen::Matrix2d c;
+            c(0, 0) = curvature;
+            c(1, 1) = gn2 + second2;
+            c(0, 1) = c(1, 0) = 0.5 * (gn12 + second12 - c(0, 0) - c(1, 1));
+            const Eigen::Vector2d g(slope, s2);
+            const Eigen::LLT<Eigen::Matrix2d> llt(c);
+            if (llt.info() == Eigen::Success) {
+              const Eigen::Vector2d ab = -llt.solve(g);
+              const double plane = -0.5 * g.dot(ab);
+              if (ab.allFinite() && plane > predicted &&
+                  std::abs(ab[0]) <= kMaxStepScale) {
+                alpha = ab[0];
+                beta = ab[1];
+                predicted = plane;
+              }
+            }
+          }
+        }
       }
     }
     dx *= alpha;
+    if (beta != 0.0) dx += beta * previous_step;
     saved = SaveValues(p, ordering);
     double rho = -std::numeric_limits<double>::infinity();
     double trial = 0.0;
@@ -209,9 +246,10 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
     VLOG(1) << "iteration " << summary->iterations << ": cost " << cost
             << ", trial " << trial << ", predicted " << predicted
             << ", gain ratio " << rho << ", damping " << lambda
-            << ", step scale " << alpha;
+            << ", step scale " << alpha << ", previous step " << beta;
     if (rho >= kMinGainRatio) {
       cost = trial;
+      previous_step = dx;
       if (!damped) {
         if (rho < kPoorGainRatio) lambda = lambda_keep;
       } else {
