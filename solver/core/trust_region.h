@@ -31,7 +31,11 @@
 // differences; an undamped step at most 4 times): where the residuals are
 // large against their curvature the Gauss-Newton model's is off by a
 // factor, and unscaled steps converge only linearly. The predicted
-// decrease is then that of the scaled step on this curvature.
+// decrease is then that of the scaled step on this curvature. An undamped
+// step is taken in the plane of the Gauss-Newton step and the previous
+// accepted step instead, at the true quadratic's minimum there, when that
+// predicts more (docs/solver.md): it stops the zig-zag of Gauss-Newton on
+// large residuals.
 //
 // Converged: at an undamped factorisation of the current linearisation, the
 // Newton decrement delta = |z| = sqrt(g^T H^-1 g), the gradient measured
