@@ -29,6 +29,10 @@ double ShareTolerance(const Setup& setup, const SensorSpec& sensor) {
   const MotionModelInfo& motion = *setup.motion;
   const Observes what = sensor.type->observes;
   if (!motion.share_nearby_rows || what == Observes::kOther) return floor;
+  // An integrated type measures over the interval since its previous row:
+  // sharing that row's state would empty the interval (an error), so its
+  // rows share a state only within the time resolution.
+  if (sensor.type->num_states == 2) return floor;
   const double allowed =
       kShareNoiseFraction * std::sqrt(sensor.R.diagonal().minCoeff());
   auto process = [&](double dt) {

@@ -14,7 +14,10 @@
 // noise over it reaches a tenth of the sensor's noise std (kShareNoiseFraction,
 // at most kMaxShareTolerance): a range between two odometry rows then
 // shares the nearer one's state instead of splitting the interval, at the
-// cost of 1 % of its variance (docs/solver.md).
+// cost of 1 % of its variance (docs/solver.md). An integrated type's rows
+// (two-state, over the interval since the sensor's previous row) keep the
+// time resolution: sharing the previous row's state would empty the
+// interval.
 //
 // Residuals: the prior on the first state, a motion factor between
 // consecutive states, one factor per row, the prior of each estimated bias

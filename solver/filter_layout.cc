@@ -51,6 +51,8 @@ FilterLayout::FilterLayout(FactorGraph* graph) : graph_(graph) {
   const int num_sensors = static_cast<int>(graph->sensors.size());
   walk_of_.assign(num_sensors, -1);
   clone_of_.assign(num_sensors, -1);
+  correction_of_.assign(num_sensors, -1);
+  correction_prior_.assign(num_sensors, Eigen::MatrixXd());
   int offset = n_;
   for (int s = 0; s < num_sensors; ++s) {
     const SensorBlocks& b = graph->sensors[s];
@@ -71,6 +73,22 @@ FilterLayout::FilterLayout(FactorGraph* graph) : graph_(graph) {
     walks_.push_back(w);
     offset += b.bias_dim;
   }
+  for (int s = 0; s < num_sensors; ++s) {
+    const SensorBlocks& b = graph->sensors[s];
+    if (b.bias_model != ParameterModel::kConstant || !b.bias_estimated ||
+        b.num_bias_blocks() == 0 || b.bias_block[0] < 0) {
+      continue;
+    }
+    const ParameterBlock& block = problem.parameter(b.bias_block[0]);
+    const auto it = prior_of.find(b.bias_block[0]);
+    if (block.constant || block.TangentSize() != block.size ||
+        it == prior_of.end()) {
+      continue;  // held, or without a prior of its own
+    }
+    correction_of_[s] = offset;
+    correction_prior_[s] = it->second;
+    offset += b.bias_dim;
+  }
   dyn_dim_ = offset;
   for (const MeasurementEntry& e : graph->measurements) {
     if (e.prev_state >= 0 && clone_of_[e.sensor] < 0) {
@@ -88,6 +106,12 @@ Eigen::MatrixXd FilterLayout::InitialCovariance() const {
       PriorCovariance(*problem.residual(graph_->prior).cost);
   for (const Walk& w : walks_) {
     P.block(w.offset, w.offset, w.size, w.size) = w.prior;
+  }
+  for (size_t s = 0; s < correction_of_.size(); ++s) {
+    const int c = correction_of_[s];
+    if (c < 0) continue;
+    const int size = static_cast<int>(correction_prior_[s].rows());
+    P.block(c, c, size, size) = correction_prior_[s];
   }
   for (int s = 0; s < static_cast<int>(clone_of_.size()); ++s) {
     const int c = clone_of_[s];
@@ -132,10 +156,18 @@ bool FilterLayout::Evaluate(const MeasurementEntry& e, const Eigen::VectorXd& s,
   }
   values[k] = s.data();
   column[k++] = 0;
+  double corrected[2];
   if (b.bias_model == ParameterModel::kRandomWalk) {
     const Walk& w = walks_[walk_of_[e.sensor]];
     values[k] = s.data() + w.offset;
     column[k++] = w.offset;
+  } else if (correction_of_[e.sensor] >= 0) {
+    // The held value plus the filter's correction.
+    const int c = correction_of_[e.sensor];
+    const double* held = problem.parameter(blocks[k]).data;
+    for (int i = 0; i < b.bias_dim; ++i) corrected[i] = held[i] + s[c + i];
+    values[k] = corrected;
+    column[k++] = c;
   }
   for (; k < nb; ++k) {
     values[k] = problem.parameter(blocks[k]).data;

@@ -86,8 +86,7 @@ double FilterUpdate::Merit(const std::vector<int>& rows,
     }
     for (double v : row_r_) merit += 0.5 * v * v;
   }
-  return std::isfinite(merit) ? merit
-                              : std::numeric_limits<double>::infinity();
+  return std::isfinite(merit) ? merit : std::numeric_limits<double>::infinity();
 }
 
 double FilterUpdate::Iterate(const std::vector<int>& rows,
@@ -97,8 +96,7 @@ double FilterUpdate::Iterate(const std::vector<int>& rows,
   double merit = Merit(rows, *s, s_hat);
   for (int it = 0; it < kMaxIterations && std::isfinite(merit); ++it) {
     if (!Linearize(rows, *s)) break;
-    const Eigen::VectorXd nu =
-        -r_ - J_.leftCols(ds) * Difference(s_hat, *s);
+    const Eigen::VectorXd nu = -r_ - J_.leftCols(ds) * Difference(s_hat, *s);
     Eigen::MatrixXd S = J_ * P * J_.transpose();
     S.diagonal().array() += 1.0;
     const Eigen::LLT<Eigen::MatrixXd> llt(S);
@@ -143,7 +141,10 @@ std::vector<Eigen::VectorXd> FilterUpdate::PositionStarts(
       for (int i = 0; i < type.dim; ++i) y[i] -= s_hat[w.offset + i];
     } else if (b.bias_model == ParameterModel::kConstant) {
       const double* bias = b.bias(0);
-      for (int i = 0; i < type.dim; ++i) y[i] -= bias[i];
+      const int c = layout_.correction_of(entry.sensor);
+      for (int i = 0; i < type.dim; ++i) {
+        y[i] -= bias[i] + (c >= 0 ? s_hat[c + i] : 0.0);
+      }
     }
     SensorContext context;
     context.position[0] = spec.position[0];
@@ -174,6 +175,11 @@ bool FilterUpdate::Linear(int row, const Eigen::VectorXd& s,
   if (w >= 0) {
     const auto& walk = layout_.walks()[w];
     for (int i = 0; i < walk.size; ++i) inputs.push_back(walk.offset + i);
+  }
+  const int c = layout_.correction_of(entry.sensor);
+  if (c >= 0) {
+    const int size = graph_.sensors[entry.sensor].bias_dim;
+    for (int i = 0; i < size; ++i) inputs.push_back(c + i);
   }
   const int k = static_cast<int>(inputs.size());
   Eigen::MatrixXd sub(k, k);
@@ -261,8 +267,7 @@ void FilterUpdate::Update(const std::vector<int>& rows, Eigen::VectorXd* s,
       result->used = use;
       return;
     }
-    result->held_back.insert(result->held_back.end(), drop.begin(),
-                             drop.end());
+    result->held_back.insert(result->held_back.end(), drop.begin(), drop.end());
     use = keep;
   }
   // Nothing usable: the prediction stands.
