@@ -3,19 +3,20 @@
 //   BM_SmoothLog         fgs::SmoothLog on cv + gnss_position + range_bearing
 //                        (both at 1 Hz, the same times), every marginal
 //                        covariance: the whole job, as fgs_smooth does it
-//                        (--solver=auto; counters `iterations`, Ceres's, and
-//                        `passes`, square-root linearisations).
-//   BM_SmoothLogCeres    the same with the Ceres path forced (--solver=ceres).
+//                        (--solver=fgs, the solver core; counters
+//                        `iterations`, step attempts, and `linearizations`).
+//   BM_SmoothLogCeres    the same with Ceres's Levenberg-Marquardt
+//                        (--solver=ceres).
 //   BM_KalmanRts         fgs::RunKalmanRts on cv + gnss_position (1 Hz).
 //   BM_Phase*            SmoothLog's phases one by one, each on a fresh copy
 //                        of the previous phases' output (only the phase is
 //                        timed): graph build, initial guess (EKF + RTS), and
-//                        then either the Gauss-Newton passes from the guess
-//                        with every covariance (the auto path), or Ceres's
-//                        solve (counter `iterations`) and the linearise +
-//                        block QR + selected inverse after it (the Ceres
-//                        path); and freeing the graph (its Ceres problem and
-//                        cost functions) after the auto path.
+//                        then either the solver core from the guess with
+//                        every covariance (solve_stages.h; the fgs path), or
+//                        Ceres's solve (counter `iterations`) and the core's
+//                        polish + block QR + selected inverse after it (the
+//                        Ceres path); and freeing the graph (its problem and
+//                        cost functions) after the fgs path.
 //
 // The argument is the number of states (the prior's and one a second). The
 // measurements are made here, in memory: the truth steps by the exact cv
@@ -28,7 +29,8 @@
 //
 // FGS_BENCH_STATES=N sets another number of states (e.g. for callgrind);
 // FGS_BENCH_CERES_REPORT=1 prints Ceres's full report of each solve;
-// FGS_BENCH_PROGRESS=1 logs SmoothLog's passes and iterations (glog, stderr).
+// FGS_BENCH_PROGRESS=1 prints SmoothLog's progress lines (every iteration,
+// stderr).
 
 #include <unistd.h>
 
@@ -36,6 +38,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <map>
+#include <memory>
 #include <random>
 #include <string>
 #include <vector>
@@ -47,11 +50,14 @@
 #include "problems/log.h"
 #include "problems/setup.h"
 #include "solver/batch_smoother.h"
-#include "solver/block_matrix.h"
-#include "solver/block_qr.h"
+#include "solver/ceres_solve.h"
+#include "solver/core/block_qr.h"
+#include "solver/core/linearizer.h"
+#include "solver/core/progress.h"
+#include "solver/core/trust_region.h"
 #include "solver/initializer.h"
+#include "solver/solve_stages.h"
 #include "tests/kalman_rts.h"
-#include "solver/linearization.h"
 
 namespace fgs {
 namespace {
@@ -109,7 +115,8 @@ Problem MakeProblem(const char* yaml, int num_states, uint64_t seed) {
     return Eigen::VectorXd(cov.llt().matrixL() * n);
   };
   const Eigen::Matrix4d F = CvMotionFactor::Transition(1.0);
-  const Eigen::MatrixXd Q = CvMotionFactor::ProcessNoise(1.0, setup.q);
+  const Eigen::MatrixXd Q =
+      CvMotionFactor::ProcessNoise(1.0, setup.motion_noise[0]);
   Eigen::VectorXd x = setup.prior_mean + draw(setup.prior_cov);
   p.rows.reserve(static_cast<size_t>(num_states) * setup.sensors.size());
   for (int k = 1; k < num_states; ++k) {
@@ -126,7 +133,7 @@ Problem MakeProblem(const char* yaml, int num_states, uint64_t seed) {
       context.position[1] = spec.position[1];
       const double* xs[] = {x.data()};
       double h[2] = {0.0, 0.0};
-      spec.type->predict(setup.state, xs, context, h);
+      spec.type->predict(setup.motion->index, xs, context, h);
       const Eigen::VectorXd noise = draw(spec.R);
       for (int i = 0; i < m.dim; ++i) {
         m.y[i] = h[i] + noise[i];
@@ -154,28 +161,41 @@ void CheckOk(benchmark::State& state, const Status& s) {
   if (!s.ok()) state.SkipWithError(s.message().c_str());
 }
 
+// SmoothLog's progress lines on stderr with FGS_BENCH_PROGRESS, else none.
+Progress* BenchProgress() {
+  static Progress* progress =
+      std::getenv("FGS_BENCH_PROGRESS") != nullptr
+          ? new Progress(
+                [](const std::string& line) {
+                  std::fprintf(stderr, "%s\n", line.c_str());
+                },
+                0.0)
+          : nullptr;
+  return progress;
+}
+
 void RunSmoothLog(benchmark::State& state, BatchSolver solver) {
   const Problem& p =
       CachedProblem(kRadarSetup, static_cast<int>(state.range(0)));
   SmootherOptions options;
   options.solver = solver;
-  options.progress = std::getenv("FGS_BENCH_PROGRESS") != nullptr;
-  double iterations = 0.0, passes = 0.0;
+  options.progress = BenchProgress();
+  double iterations = 0.0, linearizations = 0.0;
   for (auto _ : state) {
     SmootherResult result;
     CheckOk(state, SmoothLog(p.setup, p.rows, "bench.csv", options, &result));
     if (!result.converged) state.SkipWithError("not converged");
-    iterations = result.ceres_iterations;
-    passes = result.gauss_newton_passes;
+    iterations = result.iterations;
+    linearizations = result.linearizations;
     benchmark::DoNotOptimize(result.P.back().data());
   }
   state.counters["iterations"] = iterations;
-  state.counters["passes"] = passes;
+  state.counters["linearizations"] = linearizations;
   state.counters["states"] = static_cast<double>(state.range(0));
 }
 
 void BM_SmoothLog(benchmark::State& state) {
-  RunSmoothLog(state, BatchSolver::kAuto);
+  RunSmoothLog(state, BatchSolver::kCore);
 }
 void BM_SmoothLogCeres(benchmark::State& state) {
   RunSmoothLog(state, BatchSolver::kCeres);
@@ -197,17 +217,26 @@ void BM_KalmanRts(benchmark::State& state) {
 enum class Phase {
   kBuild,
   kInitialGuess,
-  kGaussNewton,
-  kSolve,
+  kCoreSolve,
+  kCeresSolve,
   kCovariance,
   kTeardown
 };
+
+// The staged solve of SmoothLog (states, then everything: one stage here,
+// there are no constant parameters) by the core, with every covariance.
+Status CoreSolve(FactorGraph* graph, StagedSolveResult* result) {
+  StagedSolveOptions so;
+  so.compute_covariances = true;
+  return SolveInStages(graph->problem, graph->OrderedBlocks(false),
+                       graph->OrderedBlocks(true), so, result);
+}
 
 void RunPhase(benchmark::State& state, Phase phase) {
   const Problem& p =
       CachedProblem(kRadarSetup, static_cast<int>(state.range(0)));
   const SmootherOptions options;
-  double iterations = 0.0, passes = 0.0;
+  double iterations = 0.0, linearizations = 0.0;
   for (auto _ : state) {
     state.PauseTiming();
     auto graph = std::make_unique<FactorGraph>();
@@ -219,19 +248,13 @@ void RunPhase(benchmark::State& state, Phase phase) {
       }
     }
     ceres::Solver::Summary summary;
-    bool converged = false, handed_over = false;
     if (phase == Phase::kCovariance) {
-      CheckOk(state, SolveGraph(options, graph.get(), &summary, &converged,
-                                /*hand_over=*/true, &handed_over));
+      CheckOk(state, SolveWithCeres(graph->problem, graph->OrderedBlocks(),
+                                    CeresSolveOptions(), &summary));
     }
     if (phase == Phase::kTeardown) {
-      std::vector<Eigen::MatrixXd> covs;
-      double cost = 0.0;
-      bool settled = false;
-      CheckOk(state,
-              PolishAndComputeCovariances(
-                  graph->OrderedBlocks(), graph.get(), &covs, &cost, &settled,
-                  nullptr, GaussNewtonFromGuessOptions(options)));
+      StagedSolveResult solved;
+      CheckOk(state, CoreSolve(graph.get(), &solved));
     }
     state.ResumeTiming();
     switch (phase) {
@@ -242,25 +265,20 @@ void RunPhase(benchmark::State& state, Phase phase) {
       case Phase::kInitialGuess:
         InitializeStates(options.initial_guess, graph.get());
         break;
-      case Phase::kGaussNewton: {
-        // The auto path: Gauss-Newton passes from the initial guess, with
-        // every covariance (SmoothLog's limits).
-        const std::vector<FactorGraph::Block> blocks = graph->OrderedBlocks();
-        std::vector<Eigen::MatrixXd> covs;
-        double cost = 0.0;
-        bool settled = false;
-        int n = 0;
-        CheckOk(state, PolishAndComputeCovariances(
-                           blocks, graph.get(), &covs, &cost, &settled, &n,
-                           GaussNewtonFromGuessOptions(options)));
-        if (!settled) state.SkipWithError("the passes did not settle");
-        passes = n;
-        benchmark::DoNotOptimize(covs.back().data());
+      case Phase::kCoreSolve: {
+        // The fgs path: the solver core from the initial guess, with every
+        // covariance (SmoothLog's limits).
+        StagedSolveResult solved;
+        CheckOk(state, CoreSolve(graph.get(), &solved));
+        if (!solved.converged) state.SkipWithError("the core did not converge");
+        iterations = solved.iterations;
+        linearizations = solved.linearizations;
+        benchmark::DoNotOptimize(solved.covariances.back().data());
         break;
       }
-      case Phase::kSolve:
-        CheckOk(state, SolveGraph(options, graph.get(), &summary, &converged,
-                                  /*hand_over=*/true, &handed_over));
+      case Phase::kCeresSolve:
+        CheckOk(state, SolveWithCeres(graph->problem, graph->OrderedBlocks(),
+                                      CeresSolveOptions(), &summary));
         iterations = static_cast<double>(summary.iterations.size()) - 1.0;
         if (std::getenv("FGS_BENCH_CERES_REPORT") != nullptr) {
           std::fprintf(stderr, "%s\n", summary.FullReport().c_str());
@@ -269,32 +287,40 @@ void RunPhase(benchmark::State& state, Phase phase) {
       case Phase::kTeardown:
         break;
       case Phase::kCovariance: {
-        // Square-root Gauss-Newton passes (linearise, block QR, step) and
-        // the selected inverse.
-        const std::vector<FactorGraph::Block> blocks = graph->OrderedBlocks();
+        // After Ceres: the core from its answer (linearise, block QR, the
+        // convergence test) and the selected inverse.
+        const Ordering ordering(*graph->problem, graph->OrderedBlocks());
+        TrustRegionSummary core;
+        std::unique_ptr<BlockQr> qr;
+        CheckOk(state, Minimize(graph->problem, ordering, TrustRegionOptions(),
+                                &core, &qr));
+        if (!core.converged() || qr == nullptr) {
+          state.SkipWithError("the core did not settle after Ceres");
+          break;
+        }
         std::vector<Eigen::MatrixXd> covs;
-        double cost = 0.0;
-        bool settled = false;
-        int n = 0;
-        CheckOk(state, PolishAndComputeCovariances(blocks, graph.get(), &covs,
-                                                   &cost, &settled, &n));
-        if (!settled) state.SkipWithError("the passes did not settle");
-        passes = n;
+        qr->MarginalCovariances(&covs);
+        linearizations = core.linearizations;
         benchmark::DoNotOptimize(covs.back().data());
         break;
       }
     }
     if (phase == Phase::kTeardown) {
-      graph.reset();  // the graph after the auto path, freed
+      graph.reset();  // the graph after the fgs path, freed
     } else {
       state.PauseTiming();
-      graph.reset();  // Ceres's teardown is not part of the other phases
+      graph.reset();  // the teardown is not part of the other phases
       state.ResumeTiming();
     }
   }
-  if (phase == Phase::kSolve) state.counters["iterations"] = iterations;
-  if (phase == Phase::kCovariance || phase == Phase::kGaussNewton)
-    state.counters["passes"] = passes;
+  if (phase == Phase::kCeresSolve) state.counters["iterations"] = iterations;
+  if (phase == Phase::kCoreSolve) {
+    state.counters["iterations"] = iterations;
+    state.counters["linearizations"] = linearizations;
+  }
+  if (phase == Phase::kCovariance) {
+    state.counters["linearizations"] = linearizations;
+  }
 }
 
 void BM_PhaseBuildGraph(benchmark::State& state) {
@@ -306,11 +332,11 @@ void BM_PhaseInitialGuess(benchmark::State& state) {
 void BM_PhaseTeardown(benchmark::State& state) {
   RunPhase(state, Phase::kTeardown);
 }
-void BM_PhaseGaussNewton(benchmark::State& state) {
-  RunPhase(state, Phase::kGaussNewton);
+void BM_PhaseCoreSolve(benchmark::State& state) {
+  RunPhase(state, Phase::kCoreSolve);
 }
 void BM_PhaseCeresSolve(benchmark::State& state) {
-  RunPhase(state, Phase::kSolve);
+  RunPhase(state, Phase::kCeresSolve);
 }
 void BM_PhaseCovariances(benchmark::State& state) {
   RunPhase(state, Phase::kCovariance);
@@ -331,7 +357,7 @@ void RegisterAll() {
       {"BM_KalmanRts", BM_KalmanRts},
       {"BM_PhaseBuildGraph", BM_PhaseBuildGraph},
       {"BM_PhaseInitialGuess", BM_PhaseInitialGuess},
-      {"BM_PhaseGaussNewton", BM_PhaseGaussNewton},
+      {"BM_PhaseCoreSolve", BM_PhaseCoreSolve},
       {"BM_PhaseTeardown", BM_PhaseTeardown},
       {"BM_PhaseCeresSolve", BM_PhaseCeresSolve},
       {"BM_PhaseCovariances", BM_PhaseCovariances},
@@ -406,9 +432,9 @@ class RatioReporter : public benchmark::ConsoleReporter {
             name, sum.real, sum.cpu, whole.real - sum.real,
             whole.cpu - sum.cpu);
       };
-      rest("SmoothLog (auto)", batch,
+      rest("SmoothLog (fgs)", batch,
            {"BM_PhaseBuildGraph/", "BM_PhaseInitialGuess/",
-            "BM_PhaseGaussNewton/", "BM_PhaseTeardown/"});
+            "BM_PhaseCoreSolve/", "BM_PhaseTeardown/"});
       if (ceres != all.end()) {
         rest("SmoothLog (ceres)", ceres->second,
              {"BM_PhaseBuildGraph/", "BM_PhaseInitialGuess/",

@@ -4,8 +4,9 @@
 //
 //   BM_LargeLog/N        N = 10^5 and 10^6 rows; one run each (seconds).
 //   BM_LargeLogPhases/N  SmoothLog's phases on 10^6 rows in memory: graph
-//                        build, initial guess, Ceres, covariances (the same
-//                        counters, per phase: where the memory goes).
+//                        build, initial guess, the solver core, covariances
+//                        (the same counters, per phase: where the memory
+//                        goes).
 //
 // Counters, per phase (write, read, smooth):
 //   *_s               wall time of the phase;
@@ -19,8 +20,8 @@
 //                     malloc_trim, so the runs do not inherit each other's);
 //   log_MB            the log file's size.
 // With gated=1 every row is gated at p = 0.999 and 1 % of the rows carry a
-// 20-sigma error (the gated rows are removed from the problem: this checks
-// that the removal stays linear).
+// 20-sigma error (the gated rows are taken out of the solve: this checks
+// that it stays linear).
 //
 //   build/bench/large_log_bench
 //
@@ -34,6 +35,7 @@
 #include <cstdio>
 #include <cstdlib>
 #include <fstream>
+#include <memory>
 #include <random>
 #include <sstream>
 #include <string>
@@ -46,6 +48,9 @@
 #include "problems/log.h"
 #include "problems/setup.h"
 #include "solver/batch_smoother.h"
+#include "solver/core/block_qr.h"
+#include "solver/core/linearizer.h"
+#include "solver/core/trust_region.h"
 #include "solver/initializer.h"
 
 namespace fgs {
@@ -126,7 +131,8 @@ std::vector<Measurement> MakeRows(const Setup& setup, int n, double outliers) {
     return Eigen::VectorXd(cov.llt().matrixL() * v);
   };
   const Eigen::Matrix4d F = CvMotionFactor::Transition(1.0);
-  const Eigen::MatrixXd Q = CvMotionFactor::ProcessNoise(1.0, setup.q);
+  const Eigen::MatrixXd Q =
+      CvMotionFactor::ProcessNoise(1.0, setup.motion_noise[0]);
   const Eigen::MatrixXd& R = setup.sensors[0].R;
   Eigen::VectorXd x = setup.prior_mean + draw(setup.prior_cov);
   std::vector<Measurement> rows(n);
@@ -167,8 +173,9 @@ void BM_LargeLog(benchmark::State& state) {
       Check(SmoothLog(setup, rows, path, SmootherOptions(), &result));
     });
     if (!result.converged) std::abort();
-    state.counters["gated_rows"] = static_cast<double>(result.gated.size());
-    state.counters["iterations"] = result.ceres_iterations;  // Ceres's
+    state.counters["gated_rows"] = static_cast<double>(result.gated.total());
+    state.counters["iterations"] = result.iterations;  // the solver's
+    state.counters["linearizations"] = result.linearizations;
   }
   std::ifstream file(path, std::ios::binary | std::ios::ate);
   state.counters["log_MB"] = static_cast<double>(file.tellg()) / 1048576.0;
@@ -190,21 +197,17 @@ void BM_LargeLogPhases(benchmark::State& state) {
           [&] { Check(BuildFactorGraph(setup, rows, "large.csv", &graph)); });
     Phase(state, "guess", n,
           [&] { InitializeStates(InitialGuess::kSmoother, &graph); });
-    const SmootherOptions options;
-    ceres::Solver::Summary summary;
-    bool converged = false, handed_over = false;
-    Phase(state, "ceres", n, [&] {
-      Check(SolveGraph(options, &graph, &summary, &converged, true,
-                       &handed_over));
+    const Ordering ordering(*graph.problem, graph.OrderedBlocks());
+    TrustRegionSummary summary;
+    std::unique_ptr<BlockQr> qr;
+    Phase(state, "solve", n, [&] {
+      Check(Minimize(graph.problem, ordering, TrustRegionOptions(), &summary,
+                     &qr));
     });
-    const std::vector<FactorGraph::Block> blocks = graph.OrderedBlocks();
+    if (!summary.converged() || qr == nullptr) std::abort();
+    state.counters["iterations"] = summary.iterations;
     std::vector<Eigen::MatrixXd> covs;
-    double cost = 0.0;
-    bool settled = false;
-    Phase(state, "covariances", n, [&] {
-      Check(
-          PolishAndComputeCovariances(blocks, &graph, &covs, &cost, &settled));
-    });
+    Phase(state, "covariances", n, [&] { qr->MarginalCovariances(&covs); });
   }
 }
 

@@ -18,8 +18,8 @@ bool SameMatrix(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
 
 // The fields SetupToYaml writes, compared exactly (it prints 17 digits).
 bool SameSetup(const fgs::Setup& a, const fgs::Setup& b) {
-  if (a.state != b.state || a.q != b.q || a.q_speed != b.q_speed ||
-      a.q_turn_rate != b.q_turn_rate || a.prior_t != b.prior_t ||
+  if (a.motion != b.motion || a.motion_noise != b.motion_noise ||
+      a.time_resolution != b.time_resolution || a.prior_t != b.prior_t ||
       !SameMatrix(a.prior_mean, b.prior_mean) ||
       !SameMatrix(a.prior_cov, b.prior_cov) ||
       a.sensors.size() != b.sensors.size()) {

@@ -15,6 +15,7 @@
 #include <iostream>
 #include <map>
 #include <set>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -225,14 +226,16 @@ std::vector<BadInput> Cases() {
                         ReplaceLine(s, 8, "  gnss\xff\x7f:"), 8,
                         "must be non-empty printable ASCII"));
   c.push_back(SetupCase("SetupUnknownState", ReplaceLine(s, 1, "state: ca"), 1,
-                        "state must be cv or ct"));
+                        "state must be one of cv, ct, not 'ca'"));
   c.push_back(SetupCase("SetupUnknownSensorType",
                         ReplaceLine(s, 9, "    type: lidar"), 9,
                         "unknown sensor type 'lidar'"));
   c.push_back(SetupCase("SetupYawRateWithCv",
                         ReplaceLine(ReplaceLine(s, 10, "    std: [0.01]"), 9,
                                     "    type: yaw_rate"),
-                        9, "needs a ct state"));
+                        9,
+                        "type yaw_rate reads the heading or turn rate, which "
+                        "a cv state does not have"));
   c.push_back(SetupCase("SetupNonSpdR",
                         ReplaceLine(s, 10, "    R: [[1, 2], [2, 1]]"), 10,
                         "not symmetric positive definite"));
@@ -326,12 +329,9 @@ std::vector<BadInput> Cases() {
   c.push_back(LogCase("LogTimesTooClose",
                       ReplaceLine(l, 3, "1.0000000000000002,gnss,10.3,3.9"), 3,
                       "at least 1e-9 s apart"));
-  c.push_back(
-      Smooth("LogDistanceEmptyInterval",
-             {{"setup.yaml", ReplaceLine(ReplaceLine(s, 10, "    std: [0.1]"),
-                                         9, "    type: distance")},
-              {"log.csv", "t,sensor,y1\n0,gnss,0.5\n1,gnss,5\n"}},
-             "log.csv", 2, "interval is empty"));
+  // (An integrated sensor's empty interval is no longer reachable from a
+  // log: its first row opens its first interval, and its rows are at least
+  // 1e-9 s apart, LogTimesTooClose.)
 
   // Truths and estimates (CSV).
   c.push_back(TruthCase("TruthColumnNotInState", "t,x1,x2,x5\n1,5,2,0\n", 1,
@@ -397,9 +397,10 @@ std::vector<BadInput> Cases() {
   c.push_back(FlagCase("SmoothThreadsOutOfRange", "fgs_smooth",
                        sm + " --threads=1000", "--threads must be",
                        smooth_out));
-  c.push_back(FlagCase("SmoothUnknownInitialGuess", "fgs_smooth",
-                       sm + " --initial_guess=magic", "--initial_guess must be",
-                       smooth_out));
+  // Not smoother, filter or prior: a table of states to start from.
+  c.push_back(FlagCase("SmoothInitialGuessFileMissing", "fgs_smooth",
+                       sm + " --initial_guess=magic",
+                       "magic: cannot open the file", smooth_out));
   c.push_back(FlagCase("SmoothUnknownSolver", "fgs_smooth", sm + " --solver=lm",
                        "--solver must be", smooth_out));
   c.push_back(FlagCase("SmoothBoolFlagValue", "fgs_smooth",
@@ -707,7 +708,13 @@ TEST(DegenerateGeometry, PriorMeanOnTheSensorSmoothsToFiniteNumbers) {
       RunProgram("fgs_smooth", "--setup=" + dir + "/setup.yaml --log=" + dir +
                                    "/log.csv --out=" + dir + "/out.csv");
   ASSERT_EQ(r.exit_code, 0) << r.err;
-  EXPECT_TRUE(r.err.empty()) << r.err;
+  // Nothing on stderr but the fit report's warnings (a handful of rows
+  // measured as exactly zero fit far better than their noise says).
+  std::istringstream err(r.err);
+  for (std::string line; std::getline(err, line);) {
+    EXPECT_EQ(line.rfind("fgs_smooth: warning: ", 0), 0u) << line;
+    EXPECT_NE(line.find(" does not fit: chi2/dof "), std::string::npos) << line;
+  }
   ExpectFiniteEstimates(dir + "/out.csv", 3);
   std::filesystem::remove_all(dir);
 }

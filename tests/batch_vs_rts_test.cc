@@ -25,7 +25,7 @@
 #include "problems/log.h"
 #include "problems/setup.h"
 #include "solver/batch_smoother.h"
-#include "solver/kalman_rts.h"
+#include "tests/kalman_rts.h"
 
 namespace fgs {
 namespace {

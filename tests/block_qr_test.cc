@@ -1,12 +1,13 @@
-// BlockQr (square-root information by block QR) and BlockLdlt's selected
-// inverse against dense linear algebra on random block-sparse problems shaped
-// like a smoothing problem: a chain of states with tridiagonal coupling and a
-// border of constant parameters coupled to many states.
+// BlockQr (square-root information by block QR) and its selected inverse
+// (MarginalCovariances, CovarianceBlock) against dense linear algebra on random
+// block-sparse problems shaped like a smoothing problem: a chain of states with
+// tridiagonal coupling and a border of constant parameters coupled to many
+// states.
 //
 // For min |r + J dx|^2 the Gauss-Newton step is dx = -(J^T J)^-1 J^T r and
 // the selected inverse holds blocks of (J^T J)^-1.
 
-#include "solver/block_qr.h"
+#include "solver/core/block_qr.h"
 
 #include <algorithm>
 #include <numeric>
@@ -18,7 +19,6 @@
 #include "Eigen/Core"
 #include "Eigen/QR"
 #include "gtest/gtest.h"
-#include "solver/block_matrix.h"
 
 namespace fgs {
 namespace {
@@ -36,7 +36,6 @@ struct Rows {
 struct TestProblem {
   std::vector<int> sizes;
   std::vector<Rows> rows;
-  std::vector<std::string> labels;
 
   int Offset(int b) const {
     return std::accumulate(sizes.begin(), sizes.begin() + b, 0);
@@ -91,9 +90,6 @@ TestProblem MakeChainProblem(std::mt19937& rng, int chain, int border) {
   std::uniform_int_distribution<int> border_size(1, 2);
   for (int k = 0; k < chain; ++k) p.sizes.push_back(chain_size(rng));
   for (int b = 0; b < border; ++b) p.sizes.push_back(border_size(rng));
-  for (size_t b = 0; b < p.sizes.size(); ++b) {
-    p.labels.push_back("<block " + std::to_string(b) + ">");
-  }
   std::bernoulli_distribution coupled(0.6);
   AddGroup(rng, {0}, p.sizes[0], &p);
   for (int k = 1; k < chain; ++k) AddGroup(rng, {k - 1, k}, p.sizes[k], &p);
@@ -121,6 +117,20 @@ TestProblem MakeChainProblem(std::mt19937& rng, int chain, int border) {
   return p;
 }
 
+// What Factorize reports: success, or the block and component (0-based) it
+// found undetermined.
+struct FactorizeResult {
+  bool ok = false;
+  int block = -1;
+  int component = -1;
+};
+
+FactorizeResult Factorize(BlockQr* qr, const double* damping = nullptr) {
+  FactorizeResult f;
+  f.ok = qr->Factorize(damping, &f.block, &f.component);
+  return f;
+}
+
 BlockQr MakeQr(const TestProblem& p) {
   BlockQr qr(p.sizes);
   for (const Rows& g : p.rows) {
@@ -138,8 +148,8 @@ TEST_P(BlockQrRandomChain, StepEqualsDenseLeastSquares) {
   const TestProblem p = MakeChainProblem(rng, 30, 2);
   BlockQr qr = MakeQr(p);
   ASSERT_EQ(qr.dim(), p.Dim());
-  const Status status = qr.Factorize(p.labels);
-  ASSERT_TRUE(status.ok()) << status.message();
+  const FactorizeResult f = Factorize(&qr);
+  ASSERT_TRUE(f.ok) << "block " << f.block << " component " << f.component;
 
   Eigen::MatrixXd j;
   Eigen::VectorXd r;
@@ -162,8 +172,8 @@ TEST_P(BlockQrRandomChain, SelectedInverseEqualsDenseInverse) {
   std::mt19937 rng(1000 + GetParam());
   const TestProblem p = MakeChainProblem(rng, 30, 2);
   BlockQr qr = MakeQr(p);
-  const Status status = qr.Factorize(p.labels);
-  ASSERT_TRUE(status.ok()) << status.message();
+  const FactorizeResult f = Factorize(&qr);
+  ASSERT_TRUE(f.ok) << "block " << f.block << " component " << f.component;
 
   Eigen::MatrixXd j;
   Eigen::VectorXd r;
@@ -173,18 +183,21 @@ TEST_P(BlockQrRandomChain, SelectedInverseEqualsDenseInverse) {
       h.llt().solve(Eigen::MatrixXd::Identity(h.rows(), h.cols()));
   const Eigen::VectorXd sd = sigma_dense.diagonal().cwiseSqrt();
 
-  const BlockSymmetricMatrix sigma = qr.ToLdlt().SelectedInverse();
-  ASSERT_EQ(sigma.num_blocks(), static_cast<int>(p.sizes.size()));
-  const int n = sigma.num_blocks();
+  std::vector<Eigen::MatrixXd> covs;
+  qr.MarginalCovariances(&covs);
+  const int n = static_cast<int>(p.sizes.size());
+  ASSERT_EQ(static_cast<int>(covs.size()), n);
   const int chain = n - 2;
+  // Every block of the selected inverse on R's pattern: Sigma_ji for j <= i
+  // (size_j x size_i, column-major).
   int checked = 0;
-  for (int col = 0; col < n; ++col) {
-    ASSERT_FALSE(sigma.column(col).empty());
-    ASSERT_EQ(sigma.column(col).front().first, col) << "no diagonal block";
-    for (const auto& [row, block] : sigma.column(col)) {
-      ASSERT_GE(row, col);
-      ASSERT_EQ(block.rows(), p.sizes[row]);
-      ASSERT_EQ(block.cols(), p.sizes[col]);
+  for (int row = 0; row < n; ++row) {
+    ASSERT_NE(qr.CovarianceBlock(row, row), nullptr) << "no diagonal block";
+    for (int col = row; col < n; ++col) {
+      const double* data = qr.CovarianceBlock(row, col);
+      if (data == nullptr) continue;
+      const Eigen::Map<const Eigen::MatrixXd> block(data, p.sizes[row],
+                                                    p.sizes[col]);
       const int oi = p.Offset(row), oj = p.Offset(col);
       for (int a = 0; a < block.rows(); ++a) {
         for (int b = 0; b < block.cols(); ++b) {
@@ -198,25 +211,80 @@ TEST_P(BlockQrRandomChain, SelectedInverseEqualsDenseInverse) {
       ++checked;
     }
   }
+  // Below the diagonal, and outside the range, there is no block.
+  EXPECT_EQ(qr.CovarianceBlock(1, 0), nullptr);
+  // The marginal covariances are the diagonal blocks.
+  for (int k = 0; k < n; ++k) {
+    ASSERT_EQ(covs[k].rows(), p.sizes[k]);
+    ASSERT_EQ(covs[k].cols(), p.sizes[k]);
+    const int o = p.Offset(k);
+    for (int a = 0; a < p.sizes[k]; ++a) {
+      for (int b = 0; b < p.sizes[k]; ++b) {
+        EXPECT_NEAR(covs[k](a, b), sigma_dense(o + a, o + b),
+                    1e-9 * sd[o + a] * sd[o + b])
+            << "block " << k << " entry (" << a << ", " << b << ")";
+      }
+    }
+  }
   // The pattern holds at least the band and the border.
   for (int k = 0; k + 1 < chain; ++k) {
-    EXPECT_NE(sigma.Find(k + 1, k), nullptr) << k;
+    EXPECT_NE(qr.CovarianceBlock(k, k + 1), nullptr) << k;
   }
   // Border block b is first seen at chain block b at the latest; from there
   // on elimination fills its coupling to every later chain block.
   for (int b = chain; b < n; ++b) {
     for (int k = b - chain; k < chain; ++k) {
-      EXPECT_NE(sigma.Find(b, k), nullptr) << b << " " << k;
+      EXPECT_NE(qr.CovarianceBlock(k, b), nullptr) << b << " " << k;
     }
   }
-  EXPECT_NE(sigma.Find(n - 1, n - 2), nullptr);
+  EXPECT_NE(qr.CovarianceBlock(n - 2, n - 1), nullptr);
   EXPECT_GE(checked, 2 * chain + 2 * chain + 1);
   // The diagonal blocks are symmetric.
   for (int k = 0; k < n; ++k) {
-    const Eigen::MatrixXd& d = *sigma.Find(k, k);
+    const Eigen::MatrixXd& d = covs[k];
     EXPECT_LT((d - d.transpose()).cwiseAbs().maxCoeff(),
               1e-12 * d.cwiseAbs().maxCoeff());
   }
+}
+
+// Levenberg-Marquardt damping: Factorize(D) solves min |r + J dx|^2 +
+// |D dx|^2, i.e. dx = -(J^T J + D^2)^-1 J^T r, and the same rows may be
+// factorised again with another damping (or none).
+TEST_P(BlockQrRandomChain, DampedStepEqualsDenseDampedLeastSquares) {
+  std::mt19937 rng(2000 + GetParam());
+  const TestProblem p = MakeChainProblem(rng, 30, 2);
+  BlockQr qr = MakeQr(p);
+  Eigen::MatrixXd j;
+  Eigen::VectorXd r;
+  p.Dense(&j, &r);
+  const Eigen::MatrixXd h = j.transpose() * j;
+  const Eigen::VectorXd g = j.transpose() * r;
+  for (double lambda : {1e-3, 1.0, 100.0}) {
+    const Eigen::VectorXd d = (lambda * h.diagonal()).cwiseSqrt();
+    const FactorizeResult f = Factorize(&qr, d.data());
+    ASSERT_TRUE(f.ok) << lambda;
+    const Eigen::MatrixXd damped =
+        h + Eigen::MatrixXd(d.cwiseAbs2().asDiagonal());
+    const Eigen::VectorXd expected = -damped.llt().solve(g);
+    const Eigen::VectorXd step = qr.Step();
+    EXPECT_LT((step - expected).cwiseAbs().maxCoeff(),
+              1e-9 * expected.cwiseAbs().maxCoeff())
+        << lambda;
+    // |z|^2 = twice the decrease of the damped model over the step.
+    const double decrease = r.squaredNorm() - (r + j * step).squaredNorm() -
+                            (d.cwiseProduct(step)).squaredNorm();
+    EXPECT_NEAR(qr.SquaredZ(), decrease, 1e-9 * r.squaredNorm()) << lambda;
+    // SolveNormal: (J^T J + D^2)^-1 b.
+    EXPECT_LT((qr.SolveNormal(g) + expected).cwiseAbs().maxCoeff(),
+              1e-9 * expected.cwiseAbs().maxCoeff())
+        << lambda;
+  }
+  // Undamped again: the Gauss-Newton step.
+  ASSERT_TRUE(Factorize(&qr).ok);
+  const Eigen::VectorXd expected = -h.llt().solve(g);
+  EXPECT_LT((qr.Step() - expected).cwiseAbs().maxCoeff(),
+            1e-9 * expected.cwiseAbs().maxCoeff());
+  EXPECT_NEAR(qr.SquaredZ(), g.dot(h.llt().solve(g)), 1e-9 * r.squaredNorm());
 }
 
 INSTANTIATE_TEST_SUITE_P(Seeds, BlockQrRandomChain,
@@ -227,10 +295,10 @@ TEST(BlockQr, StepIndependentOfRowOrder) {
   std::mt19937 rng(77);
   TestProblem p = MakeChainProblem(rng, 30, 2);
   BlockQr a = MakeQr(p);
-  ASSERT_TRUE(a.Factorize(p.labels).ok());
+  ASSERT_TRUE(Factorize(&a).ok);
   std::reverse(p.rows.begin(), p.rows.end());
   BlockQr b = MakeQr(p);
-  ASSERT_TRUE(b.Factorize(p.labels).ok());
+  ASSERT_TRUE(Factorize(&b).ok);
   const Eigen::VectorXd sa = a.Step(), sb = b.Step();
   EXPECT_LT((sa - sb).cwiseAbs().maxCoeff(), 1e-10 * sa.cwiseAbs().maxCoeff());
 }
@@ -246,25 +314,22 @@ TEST(BlockQr, ZeroColumnFailsNamingTheBlock) {
     }
   }
   BlockQr qr = MakeQr(p);
-  const Status status = qr.Factorize(p.labels);
-  ASSERT_FALSE(status.ok());
-  EXPECT_NE(status.message().find("<block 7>"), std::string::npos)
-      << status.message();
-  EXPECT_NE(status.message().find("component 3"), std::string::npos)
-      << status.message();
+  const FactorizeResult f = Factorize(&qr);
+  ASSERT_FALSE(f.ok);
+  EXPECT_EQ(f.block, target);
+  EXPECT_EQ(f.component, 2);
 }
 
 // A block that no row touches at all.
 TEST(BlockQr, UntouchedBlockFailsNamingTheBlock) {
   std::mt19937 rng(12);
   TestProblem p = MakeChainProblem(rng, 10, 0);
+  const int orphan = static_cast<int>(p.sizes.size());
   p.sizes.push_back(2);
-  p.labels.push_back("<orphan>");
   BlockQr qr = MakeQr(p);
-  const Status status = qr.Factorize(p.labels);
-  ASSERT_FALSE(status.ok());
-  EXPECT_NE(status.message().find("<orphan>"), std::string::npos)
-      << status.message();
+  const FactorizeResult f = Factorize(&qr);
+  ASSERT_FALSE(f.ok);
+  EXPECT_EQ(f.block, orphan);
 }
 
 // Two border blocks that every row sees only as their sum b1 + b2: the sum is
@@ -275,8 +340,6 @@ TEST(BlockQr, BlocksSeenOnlyAsTheirSumFail) {
   const int b1 = 30, b2 = 31;
   p.sizes.push_back(1);
   p.sizes.push_back(1);
-  p.labels.push_back("<offset a>");
-  p.labels.push_back("<offset b>");
   std::normal_distribution<double> n(0.0, 1.0);
   for (Rows& g : p.rows) {
     if (g.blocks.size() != 1) continue;  // the measurement-like rows
@@ -287,11 +350,9 @@ TEST(BlockQr, BlocksSeenOnlyAsTheirSumFail) {
     g.jacobians.push_back(c);
   }
   BlockQr qr = MakeQr(p);
-  const Status status = qr.Factorize(p.labels);
-  ASSERT_FALSE(status.ok()) << "b1 and b2 only seen as b1 + b2";
-  EXPECT_TRUE(status.message().find("<offset a>") != std::string::npos ||
-              status.message().find("<offset b>") != std::string::npos)
-      << status.message();
+  const FactorizeResult f = Factorize(&qr);
+  ASSERT_FALSE(f.ok) << "b1 and b2 only seen as b1 + b2";
+  EXPECT_TRUE(f.block == b1 || f.block == b2) << f.block;
 }
 
 // Two components of one block seen only as their sum.
@@ -305,10 +366,9 @@ TEST(BlockQr, ComponentsSeenOnlyAsTheirSumFail) {
     }
   }
   BlockQr qr = MakeQr(p);
-  const Status status = qr.Factorize(p.labels);
-  ASSERT_FALSE(status.ok());
-  EXPECT_NE(status.message().find("<block 12>"), std::string::npos)
-      << status.message();
+  const FactorizeResult f = Factorize(&qr);
+  ASSERT_FALSE(f.ok);
+  EXPECT_EQ(f.block, target);
 }
 
 // With the sum pinned by a prior on one of them, the same problem is fine.
@@ -318,8 +378,6 @@ TEST(BlockQr, BlocksSeenAsSumWithPriorSucceed) {
   const int b1 = 30, b2 = 31;
   p.sizes.push_back(1);
   p.sizes.push_back(1);
-  p.labels.push_back("<offset a>");
-  p.labels.push_back("<offset b>");
   for (Rows& g : p.rows) {
     if (g.blocks.size() != 1) continue;
     const Eigen::VectorXd c = Gaussian(rng, static_cast<int>(g.r.size()), 1);
@@ -330,8 +388,8 @@ TEST(BlockQr, BlocksSeenAsSumWithPriorSucceed) {
   }
   AddGroup(rng, {b2}, 1, &p);
   BlockQr qr = MakeQr(p);
-  const Status status = qr.Factorize(p.labels);
-  ASSERT_TRUE(status.ok()) << status.message();
+  const FactorizeResult f = Factorize(&qr);
+  ASSERT_TRUE(f.ok) << "block " << f.block << " component " << f.component;
   Eigen::MatrixXd j;
   Eigen::VectorXd r;
   p.Dense(&j, &r);

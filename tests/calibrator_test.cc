@@ -12,6 +12,7 @@
 #include <cmath>
 #include <cstdio>
 #include <map>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -22,6 +23,7 @@
 #include "problems/simulator.h"
 #include "problems/trajectory.h"
 #include "solver/batch_smoother.h"
+#include "solver/core/progress.h"
 #include "tests/test_util.h"
 
 namespace fgs {
@@ -88,7 +90,7 @@ CalibrationLog SimulatedLog(const Setup& truth_setup, double duration,
 
 CalibratorOptions Quiet() {
   CalibratorOptions o;
-  o.progress = false;
+  o.progress = nullptr;  // no progress lines
   return o;
 }
 
@@ -447,18 +449,20 @@ sensors:
 
   // Every corrupted row is gated, and of the ~190 clean ones (0.1 % each)
   // at most a couple; they are reported by log line.
-  EXPECT_TRUE(without.gated.empty());
-  ASSERT_EQ(with_gate.gated_per_sensor[gnss],
-            static_cast<int>(with_gate.gated.size()));
+  EXPECT_EQ(without.gated.total(), 0);
+  ASSERT_EQ(with_gate.gated.per_sensor()[gnss],
+            static_cast<int64_t>(with_gate.gated.rows().size()));
+  EXPECT_EQ(with_gate.gated.total(),
+            static_cast<int64_t>(with_gate.gated.rows().size()));
   int hits = 0;
-  for (const auto& g : with_gate.gated) {
+  for (const auto& g : with_gate.gated.rows()) {
     EXPECT_EQ(g.sensor, gnss);
-    EXPECT_EQ(g.log, 0);
+    EXPECT_EQ(g.source, 0);
     EXPECT_GT(g.nis, g.threshold);
     hits += std::count(corrupted.begin(), corrupted.end(), g.line) > 0;
   }
   EXPECT_EQ(hits, static_cast<int>(corrupted.size()));
-  EXPECT_LE(with_gate.gated.size(), corrupted.size() + 2);
+  EXPECT_LE(with_gate.gated.rows().size(), corrupted.size() + 2);
 
   // With the gate the offset is right within 3 std; without it, 5 % of
   // 30 m pulls x by about 1.5 m, many std.
@@ -625,6 +629,47 @@ sensors:
       wheel_dof, static_cast<double>(rounds) / kSeeds);
 }
 
+// Progress (CalibratorOptions::progress): with a period of 0 every update is
+// a line, "[ELAPSED s] PHASE: DETAIL": the logs as they are started, and the
+// solver's iterations with their cost.
+TEST(Calibrator, ProgressReportsTheLogsAndEverySolverIteration) {
+  const fgs::Setup setup = Parse(GnssOnly(""));
+  const fgs::Setup truth_setup = WithTrueValues(setup, {{"gnss", {3.0, -2.0}}});
+  const std::vector<CalibrationLog> logs = {
+      SimulatedLog(truth_setup, 20.0, 41, {0, 1}),
+      SimulatedLog(truth_setup, 20.0, 42, {0, 1})};
+  std::vector<std::string> lines;
+  Progress progress([&](const std::string& line) { lines.push_back(line); },
+                    0.0);
+  CalibratorOptions options;
+  options.progress = &progress;
+  CalibrationResult result;
+  const Status s = Calibrate(setup, logs, options, &result);
+  ASSERT_TRUE(s.ok()) << s.message();
+  ASSERT_GT(result.iterations, 0);
+  int started = 0, iterations = 0;
+  for (const std::string& line : lines) {
+    EXPECT_EQ(line.rfind("[", 0), 0u) << line;
+    EXPECT_NE(line.find(" s] "), std::string::npos) << line;
+    if (line.find("starting the logs: ") != std::string::npos) ++started;
+    if (line.find(": iteration ") != std::string::npos) {
+      ++iterations;
+      EXPECT_NE(line.find(", cost "), std::string::npos) << line;
+    }
+  }
+  EXPECT_GE(started, 2);  // at least one line per log
+  EXPECT_GE(iterations, 1);
+  // Without a sink nothing is printed, and the result is the same.
+  Progress silent;
+  options.progress = &silent;
+  CalibrationResult quiet;
+  ASSERT_TRUE(Calibrate(setup, logs, options, &quiet).ok());
+  ASSERT_EQ(quiet.parameters.size(), result.parameters.size());
+  for (size_t i = 0; i < quiet.parameters.size(); ++i) {
+    EXPECT_EQ(quiet.parameters[i].value, result.parameters[i].value);
+  }
+}
+
 // --- The program -----------------------------------------------------------
 
 struct Files {
@@ -674,9 +719,21 @@ TEST(FgsCalibrate, WritesASetupThatFgsSmoothReads) {
                                 " --truths=" + f.truth + " --out=" + f.out);
   ASSERT_EQ(r.exit_code, 0) << r.err;
   EXPECT_NE(r.out.find("sensor 'gnss' bias:"), std::string::npos) << r.out;
-  // Progress: a line per log loaded, a line per solver iteration.
-  EXPECT_NE(r.err.find("loaded " + f.log), std::string::npos) << r.err;
-  EXPECT_NE(r.err.find("iteration 0:"), std::string::npos) << r.err;
+  // Progress lines (core/progress.h) come at most every two seconds,
+  // "fgs_calibrate: [ELAPSED s] PHASE: DETAIL": a run this short may print
+  // none, and nothing else (no warning, no error) goes to stderr.
+  std::istringstream err(r.err);
+  for (std::string line; std::getline(err, line);) {
+    EXPECT_EQ(line.rfind("fgs_calibrate: [", 0), 0u) << line;
+    EXPECT_NE(line.find(" s] "), std::string::npos) << line;
+  }
+  // --quiet: none at all.
+  const auto q = RunProgram("fgs_calibrate",
+                            "--setup=" + f.setup + " --logs=" + f.log +
+                                " --truths=" + f.truth + " --out=" + f.dir +
+                                "/quiet.yaml --quiet");
+  ASSERT_EQ(q.exit_code, 0) << q.err;
+  EXPECT_TRUE(q.err.empty()) << q.err;
   const auto s =
       RunProgram("fgs_smooth", "--setup=" + f.out + " --log=" + f.log +
                                    " --out=" + f.dir + "/est.csv");

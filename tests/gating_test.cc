@@ -1,8 +1,6 @@
-// Chi-square gating (solver/gating.h): the test itself against dense
+// Chi-square gating (solver/core/gate.h): the test itself against dense
 // algebra, the initial-guess filter's verdicts, the smoother's removal and
-// report, and an integrated sensor's gated row.
-
-#include "solver/gating.h"
+// report (GatedRows), and an integrated sensor's gated row.
 
 #include <cmath>
 #include <limits>
@@ -12,11 +10,13 @@
 #include <vector>
 
 #include "Eigen/Dense"
+#include "factors/motion_prediction.h"
 #include "gtest/gtest.h"
 #include "problems/factor_graph.h"
 #include "problems/setup.h"
 #include "problems/simulator.h"
 #include "solver/batch_smoother.h"
+#include "solver/core/gate.h"
 #include "solver/initializer.h"
 
 namespace fgs {
@@ -95,7 +95,9 @@ sensors:
   m.dim = 2;
   m.y[0] = 3.1;
   m.y[1] = -0.4;
-  std::unique_ptr<ceres::CostFunction> row(MakeMeasurementCost(setup, m, 0.0));
+  const double no_offset[2] = {0.0, 0.0};
+  std::unique_ptr<ceres::CostFunction> row(
+      MakeMeasurementCost(setup, m, 0.0, no_offset));
   const Eigen::Vector4d xa(0.5, -0.2, 1.2, 0.3);
   const Eigen::Vector2d bias(0.4, -0.6);
   const Eigen::MatrixXd P = RandomSpd(6, &rng);  // [x_a, bias], correlated
@@ -121,16 +123,22 @@ sensors:
   const Eigen::Matrix2d S = HI * Pt * HI.transpose() + setup.sensors[0].R;
   const double expected = v.dot(S.inverse() * v);
 
-  std::vector<double> predicted;
+  const MotionModelInfo& model = *setup.motion;
   const GateTest test = TestGateAfterMotion(
-      motion.get(), xa.data(), 4, *row, {nullptr, bias.data()}, 0,
-      {false, true}, P, GateThreshold(0.99, 2), &predicted);
+      motion.get(), model, dt, xa.data(), *row, {nullptr, bias.data()}, 0,
+      {false, true}, P, GateThreshold(0.99, 2));
   EXPECT_NEAR(test.nis, expected, 1e-9 * expected);
   EXPECT_EQ(test.passed, expected <= GateThreshold(0.99, 2));
-  for (int i = 0; i < 4; ++i) EXPECT_NEAR(predicted[i], xt[i], 1e-12);
+  // The prediction the gate tests against: the motion model's mean, with
+  // its transition and process noise.
+  MotionPrediction prediction;
+  ASSERT_TRUE(PredictMotion(motion.get(), model, xa.data(), dt, &prediction));
+  for (int i = 0; i < 4; ++i) EXPECT_NEAR(prediction.x[i], xt[i], 1e-12);
+  EXPECT_LT((prediction.F - F).cwiseAbs().maxCoeff(), 1e-9);
+  EXPECT_LT((prediction.Q - Q).cwiseAbs().maxCoeff(), 1e-9 * Q.norm());
   // The bias held fixed: P is the state's alone.
   const GateTest fixed = TestGateAfterMotion(
-      motion.get(), xa.data(), 4, *row, {nullptr, bias.data()}, 0,
+      motion.get(), model, dt, xa.data(), *row, {nullptr, bias.data()}, 0,
       {false, false}, P.topLeftCorner(4, 4), 1e9);
   const Eigen::Matrix2d S_fixed =
       (F * P.topLeftCorner(4, 4) * F.transpose() + Q).topLeftCorner(2, 2) +
@@ -138,14 +146,14 @@ sensors:
   EXPECT_NEAR(fixed.nis, v.dot(S_fixed.inverse() * v), 1e-9 * fixed.nis);
   // The same time: no motion.
   const GateTest same =
-      TestGateAfterMotion(nullptr, xt.data(), 4, *row, {nullptr, bias.data()},
-                          0, {false, true}, Pt, 1e9);
+      TestGateAfterMotion(nullptr, model, 0.0, xt.data(), *row,
+                          {nullptr, bias.data()}, 0, {false, true}, Pt, 1e9);
   EXPECT_NEAR(
       same.nis,
       v.dot((HI * Pt * HI.transpose() + setup.sensors[0].R).inverse() * v),
       1e-9 * same.nis);
   // A covariance of the wrong size fails the gate rather than guessing.
-  EXPECT_FALSE(TestGateAfterMotion(motion.get(), xa.data(), 4, *row,
+  EXPECT_FALSE(TestGateAfterMotion(motion.get(), model, dt, xa.data(), *row,
                                    {nullptr, bias.data()}, 0, {false, true},
                                    P.topLeftCorner(4, 4), 1e9)
                    .passed);
@@ -226,15 +234,17 @@ TEST(FilterGate, SmootherRemovesReportsAndIgnoresGatedRows) {
   SmootherResult ra, rb;
   ASSERT_TRUE(SmoothLog(setup, a, "log.csv", SmootherOptions(), &ra).ok());
   ASSERT_TRUE(SmoothLog(setup, b, "log.csv", SmootherOptions(), &rb).ok());
-  ASSERT_EQ(ra.gated.size(), 2u);
-  EXPECT_EQ(ra.gated[0].row, 20);
-  EXPECT_EQ(ra.gated[0].line, a[20].line);
-  EXPECT_EQ(ra.gated[1].row, 70);
-  EXPECT_EQ(ra.gated[0].sensor, 0);
-  ASSERT_EQ(ra.gated_per_sensor.size(), 1u);
-  EXPECT_EQ(ra.gated_per_sensor[0], 2);
+  ASSERT_EQ(ra.gated.total(), 2);
+  ASSERT_EQ(ra.gated.rows().size(), 2u);
+  EXPECT_EQ(ra.gated.rows()[0].row, 20);
+  EXPECT_EQ(ra.gated.rows()[0].line, a[20].line);
+  EXPECT_EQ(ra.gated.rows()[1].row, 70);
+  EXPECT_EQ(ra.gated.rows()[0].sensor, 0);
+  ASSERT_EQ(ra.gated.per_sensor().size(), 1u);
+  EXPECT_EQ(ra.gated.per_sensor()[0], 2);
+  EXPECT_EQ(ra.gated.count(0), 2);
   // The gated rows carry nothing: whatever their values, the same answer.
-  ASSERT_EQ(rb.gated.size(), 2u);
+  ASSERT_EQ(rb.gated.total(), 2);
   ASSERT_EQ(ra.x.size(), rb.x.size());
   for (size_t k = 0; k < ra.x.size(); ++k) {
     EXPECT_EQ(ra.x[k], rb.x[k]) << k;
@@ -304,10 +314,11 @@ TEST(FilterGate, GatedDistanceRowLeavesTheNextIntervalIntact) {
   ASSERT_TRUE(SmoothLog(setup, a, "log.csv", SmootherOptions(), &ra).ok());
   ASSERT_TRUE(SmoothLog(setup, b, "log.csv", SmootherOptions(), &rb).ok());
   ASSERT_TRUE(SmoothLog(setup, clean, "log.csv", SmootherOptions(), &rc).ok());
-  ASSERT_EQ(ra.gated.size(), 1u);
-  EXPECT_EQ(ra.gated[0].row, bad);
-  ASSERT_EQ(rb.gated.size(), 1u);
-  EXPECT_TRUE(rc.gated.empty());
+  ASSERT_EQ(ra.gated.total(), 1);
+  ASSERT_EQ(ra.gated.rows().size(), 1u);
+  EXPECT_EQ(ra.gated.rows()[0].row, bad);
+  ASSERT_EQ(rb.gated.total(), 1);
+  EXPECT_EQ(rc.gated.total(), 0);
   for (size_t k = 0; k < ra.x.size(); ++k) EXPECT_EQ(ra.x[k], rb.x[k]) << k;
   // Had the next row's interval been moved back to the gated row's start,
   // it would claim one interval's distance over two: the speed there would

@@ -1,5 +1,5 @@
-// The public known-answer check: ../shared/checks/linear_rts, an independent
-// Kalman/RTS answer for a linear cv + two-gnss log.
+// The public known-answer check: tests/data/linear_rts (a copy of the public
+// check), an independent Kalman/RTS answer for a linear cv + two-gnss log.
 
 #include <cmath>
 
@@ -29,7 +29,7 @@ void ExpectTablesMatch(const StateTable& expected, const StateTable& actual,
 }
 
 TEST(LinearRtsCheck, FgsSmoothReproducesExpectedSmoothed) {
-  const std::string dir = testing::SharedDir() + "/checks/linear_rts";
+  const std::string dir = testing::TestDataDir() + "/linear_rts";
   const std::string out = testing::MakeTempDir() + "/est.csv";
   // Start from the EKF pass, not from a smoother's answer.
   const auto r = RunProgram(

@@ -1,9 +1,9 @@
 // BlockQr::MarginalCovariances (the selected inverse read straight off the
-// square-root factor R) against the dense inverse of J^T J and against
-// ToLdlt().SelectedInverse(), on random problems shaped like smoothing
-// problems: a chain of states with tridiagonal coupling, a random-walk
-// bias block beside some states, and a border of constant parameters coupled
-// to many states.
+// square-root factor R) and the off-diagonal blocks it leaves on R's pattern
+// (CovarianceBlock) against the dense inverse of J^T J, on random problems
+// shaped like smoothing problems: a chain of states with tridiagonal coupling,
+// a random-walk bias block beside some states, and a border of constant
+// parameters coupled to many states.
 
 #include <random>
 #include <vector>
@@ -11,8 +11,7 @@
 #include "Eigen/Cholesky"
 #include "Eigen/Core"
 #include "gtest/gtest.h"
-#include "solver/block_matrix.h"
-#include "solver/block_qr.h"
+#include "solver/core/block_qr.h"
 
 namespace fgs {
 namespace {
@@ -94,29 +93,50 @@ Problem MakeProblem(unsigned seed, int num_states, int num_border) {
 
 class MarginalCovariances : public ::testing::TestWithParam<unsigned> {};
 
-TEST_P(MarginalCovariances, EqualDenseInverseAndSelectedInverse) {
+TEST_P(MarginalCovariances, EqualDenseInverseOnTheFactorsPattern) {
   Problem p = MakeProblem(GetParam(), 30 + GetParam() % 7, GetParam() % 3);
-  ASSERT_TRUE(p.qr.Factorize({}).ok());
+  ASSERT_TRUE(p.qr.Factorize());
   std::vector<Eigen::MatrixXd> covs;
   p.qr.MarginalCovariances(&covs);
   ASSERT_EQ(covs.size(), p.sizes.size());
   const Eigen::MatrixXd h = p.jacobian.transpose() * p.jacobian;
   const Eigen::MatrixXd dense =
       h.ldlt().solve(Eigen::MatrixXd::Identity(h.rows(), h.cols()));
-  const BlockSymmetricMatrix sigma = p.qr.ToLdlt().SelectedInverse();
-  for (size_t j = 0; j < p.sizes.size(); ++j) {
+  const int n = static_cast<int>(p.sizes.size());
+  for (int j = 0; j < n; ++j) {
     const int o = p.offsets[j], s = p.sizes[j];
     const Eigen::MatrixXd expected = dense.block(o, o, s, s);
     const double scale = 1.0 + expected.cwiseAbs().maxCoeff();
     EXPECT_LT((covs[j] - expected).cwiseAbs().maxCoeff(), 1e-9 * scale)
         << "block " << j;
-    const Eigen::MatrixXd* selected =
-        sigma.Find(static_cast<int>(j), static_cast<int>(j));
+    const double* selected = p.qr.CovarianceBlock(j, j);
     ASSERT_NE(selected, nullptr);
-    EXPECT_LT((covs[j] - *selected).cwiseAbs().maxCoeff(), 1e-12 * scale)
+    EXPECT_LT((covs[j] - Eigen::Map<const Eigen::MatrixXd>(selected, s, s))
+                  .cwiseAbs()
+                  .maxCoeff(),
+              1e-12 * scale)
         << "block " << j;
     EXPECT_EQ(covs[j], covs[j].transpose()) << "block " << j;
   }
+  // The off-diagonal blocks of the selected inverse: every one on R's
+  // pattern, among them the band of the chain (consecutive states share a
+  // motion row).
+  int off_diagonal = 0;
+  for (int j = 0; j < n; ++j) {
+    for (int i = j + 1; i < n; ++i) {
+      const double* block = p.qr.CovarianceBlock(j, i);
+      if (block == nullptr) continue;
+      ++off_diagonal;
+      const Eigen::Map<const Eigen::MatrixXd> sigma(block, p.sizes[j],
+                                                    p.sizes[i]);
+      const Eigen::MatrixXd expected =
+          dense.block(p.offsets[j], p.offsets[i], p.sizes[j], p.sizes[i]);
+      const double scale = 1.0 + expected.cwiseAbs().maxCoeff();
+      EXPECT_LT((sigma - expected).cwiseAbs().maxCoeff(), 1e-9 * scale)
+          << "block (" << j << ", " << i << ")";
+    }
+  }
+  EXPECT_GE(off_diagonal, 30 - 1);
 }
 
 INSTANTIATE_TEST_SUITE_P(Seeds, MarginalCovariances,

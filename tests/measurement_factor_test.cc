@@ -21,6 +21,7 @@
 #include "ceres/cost_function.h"
 #include "factors/angles.h"
 #include "factors/measurement_models.h"
+#include "factors/motion_registry.h"
 #include "factors/sensor_registry.h"
 #include "factors/state_types.h"
 #include "factors/whitening.h"
@@ -30,6 +31,11 @@ namespace fgs {
 namespace {
 
 using Blocks = std::vector<std::vector<double>>;
+
+// A state type: its motion model's registry entry (factors/motion_registry.h).
+using Model = const MotionModelInfo*;
+Model Cv() { return FindMotionModel("cv"); }
+Model Ct() { return FindMotionModel("ct"); }
 
 // Evaluates a cost function; jacobians row-major, one per block.
 bool Evaluate(const ceres::CostFunction& cost, const Blocks& x,
@@ -116,9 +122,9 @@ Eigen::MatrixXd RandomCovariance(std::mt19937& rng, int dim) {
   return s.asDiagonal() * c * s.asDiagonal();
 }
 
-std::vector<double> RandomState(std::mt19937& rng, StateType type) {
+std::vector<double> RandomState(std::mt19937& rng, Model type) {
   std::uniform_real_distribution<double> pos(-50.0, 50.0);
-  if (type == StateType::kCv) {
+  if (type == Cv()) {
     std::uniform_real_distribution<double> vel(-10.0, 10.0);
     return {pos(rng), pos(rng), vel(rng), vel(rng)};
   }
@@ -139,18 +145,18 @@ struct Row {
 };
 
 // h(x) of the row's states, in doubles, through the registry.
-Eigen::VectorXd Predict(const SensorTypeInfo& info, StateType type,
+Eigen::VectorXd Predict(const SensorTypeInfo& info, Model type,
                         const Row& row) {
   std::vector<const double*> x;
   for (const auto& s : row.states) x.push_back(s.data());
   Eigen::VectorXd h(info.dim);
-  info.predict(type, x.data(), row.context, h.data());
+  info.predict(type->index, x.data(), row.context, h.data());
   return h;
 }
 
 // y = (1 + k) h + s w, with the angles wrapped: what the factor expects
 // with no noise.
-Eigen::VectorXd NoiseFree(const SensorTypeInfo& info, StateType type,
+Eigen::VectorXd NoiseFree(const SensorTypeInfo& info, Model type,
                           const Row& row, bool has_bias, bool has_scale) {
   const Eigen::VectorXd h = Predict(info, type, row);
   const double w = info.integrated ? row.context.dt : 1.0;
@@ -171,7 +177,7 @@ Blocks Parameters(const Row& row, bool has_bias, bool has_scale) {
   return p;
 }
 
-Row RandomRow(std::mt19937& rng, const SensorTypeInfo& info, StateType type) {
+Row RandomRow(std::mt19937& rng, const SensorTypeInfo& info, Model type) {
   std::uniform_real_distribution<double> pos(-20.0, 20.0);
   std::uniform_real_distribution<double> dt(0.05, 2.0);
   std::uniform_real_distribution<double> bias(-0.5, 0.5);
@@ -185,7 +191,7 @@ Row RandomRow(std::mt19937& rng, const SensorTypeInfo& info, StateType type) {
     row.states.push_back(RandomState(rng, type));
   }
   // Two-state rows: the heading changes by less than a radian in between.
-  if (info.num_states == 2 && type == StateType::kCt) {
+  if (info.num_states == 2 && type == Ct()) {
     row.states[1][3] = WrapAngle(row.states[0][3] + turn(rng));
   }
   for (int i = 0; i < info.dim; ++i) row.bias.push_back(bias(rng));
@@ -213,26 +219,27 @@ std::vector<Layout> LayoutsFor(const SensorTypeInfo& info) {
   return layouts;
 }
 
-std::vector<StateType> StatesFor(const SensorTypeInfo& info) {
-  std::vector<StateType> states;
-  for (StateType t : {StateType::kCv, StateType::kCt}) {
-    if (info.ValidFor(t)) states.push_back(t);
+std::vector<Model> StatesFor(const SensorTypeInfo& info) {
+  std::vector<Model> states;
+  for (Model t : {Cv(), Ct()}) {
+    if (info.ValidFor(*t)) states.push_back(t);
   }
   return states;
 }
 
-std::string Where(const SensorTypeInfo& info, StateType type,
-                  const Layout& layout, const std::string& what) {
-  return std::string(info.name) + " on " + StateTypeName(type) + ", " +
-         layout.Name() + ": " + what;
+std::string Where(const SensorTypeInfo& info, Model type, const Layout& layout,
+                  const std::string& what) {
+  return std::string(info.name) + " on " + type->name + ", " + layout.Name() +
+         ": " + what;
 }
 
 std::unique_ptr<ceres::CostFunction> MakeCost(const SensorTypeInfo& info,
-                                              StateType type, const Row& row,
+                                              Model type, const Row& row,
                                               const Eigen::MatrixXd& sqrt_info,
                                               const Layout& layout) {
-  return std::unique_ptr<ceres::CostFunction>(info.create(
-      type, row.y.data(), sqrt_info, row.context, layout.bias, layout.scale));
+  return std::unique_ptr<ceres::CostFunction>(
+      info.create(type->index, row.y.data(), sqrt_info, row.context,
+                  layout.bias, layout.scale));
 }
 
 TEST(MeasurementFactor, RegistryHasEveryDesignType) {
@@ -243,8 +250,8 @@ TEST(MeasurementFactor, RegistryHasEveryDesignType) {
     ASSERT_NE(info, nullptr) << name;
   }
   EXPECT_EQ(SensorTypes().size(), 8u);
-  EXPECT_FALSE(FindSensorType("yaw_rate")->ValidFor(StateType::kCv));
-  EXPECT_FALSE(FindSensorType("heading_change")->ValidFor(StateType::kCv));
+  EXPECT_FALSE(FindSensorType("yaw_rate")->ValidFor(*Cv()));
+  EXPECT_FALSE(FindSensorType("heading_change")->ValidFor(*Cv()));
   EXPECT_TRUE(FindSensorType("distance")->integrated);
   EXPECT_TRUE(FindSensorType("heading_change")->integrated);
   EXPECT_EQ(FindSensorType("distance")->num_states, 2);
@@ -261,7 +268,7 @@ TEST(MeasurementFactor, JacobianMatchesNumericForEveryTypeAndLayout) {
   std::normal_distribution<double> noise(0.0, 0.05);
   int checked = 0;
   for (const SensorTypeInfo& info : SensorTypes()) {
-    for (StateType type : StatesFor(info)) {
+    for (Model type : StatesFor(info)) {
       for (const Layout& layout : LayoutsFor(info)) {
         for (int trial = 0; trial < 4; ++trial) {
           Row row = RandomRow(rng, info, type);
@@ -288,7 +295,7 @@ TEST(MeasurementFactor, JacobianMatchesNumericForEveryTypeAndLayout) {
 TEST(MeasurementFactor, NoiseFreeMeasurementHasZeroResidual) {
   std::mt19937 rng(2);
   for (const SensorTypeInfo& info : SensorTypes()) {
-    for (StateType type : StatesFor(info)) {
+    for (Model type : StatesFor(info)) {
       for (const Layout& layout : LayoutsFor(info)) {
         Row row = RandomRow(rng, info, type);
         row.y = NoiseFree(info, type, row, layout.bias, layout.scale);
@@ -309,7 +316,7 @@ TEST(MeasurementFactor, NoiseFreeMeasurementHasZeroResidual) {
 TEST(MeasurementFactor, BiasAndScaleJacobianValues) {
   std::mt19937 rng(3);
   for (const SensorTypeInfo& info : SensorTypes()) {
-    for (StateType type : StatesFor(info)) {
+    for (Model type : StatesFor(info)) {
       const Layout layout{true, info.allows_scale};
       Row row = RandomRow(rng, info, type);
       row.y = NoiseFree(info, type, row, layout.bias, layout.scale);
@@ -341,7 +348,7 @@ TEST(MeasurementFactor, BearingJacobianNearTheWrap) {
   std::mt19937 rng(4);
   for (const char* name : {"bearing", "range_bearing"}) {
     const SensorTypeInfo& info = *FindSensorType(name);
-    for (StateType type : StatesFor(info)) {
+    for (Model type : StatesFor(info)) {
       for (const Layout& layout : LayoutsFor(info)) {
         for (double side : {1.0, -1.0}) {
           for (double offset : {1e-3, 0.05}) {
@@ -386,18 +393,18 @@ TEST(MeasurementFactor, HeadingChangeJacobianNearTheWrap) {
   const SensorTypeInfo& info = *FindSensorType("heading_change");
   for (const Layout& layout : LayoutsFor(info)) {
     for (double sign : {1.0, -1.0}) {
-      Row row = RandomRow(rng, info, StateType::kCt);
+      Row row = RandomRow(rng, info, Ct());
       row.states[0][3] = sign * (kPi - 0.01);
       row.states[1][3] = -sign * (kPi - 0.01);
-      const Eigen::VectorXd h = Predict(info, StateType::kCt, row);
+      const Eigen::VectorXd h = Predict(info, Ct(), row);
       EXPECT_NEAR(h[0], sign * 0.02, 1e-12);
-      row.y = NoiseFree(info, StateType::kCt, row, layout.bias, layout.scale);
+      row.y = NoiseFree(info, Ct(), row, layout.bias, layout.scale);
       row.y[0] += 0.003;
       const Eigen::MatrixXd l = SqrtInfo(RandomCovariance(rng, 1));
-      auto cost = MakeCost(info, StateType::kCt, row, l, layout);
+      auto cost = MakeCost(info, Ct(), row, l, layout);
       ExpectJacobiansMatchNumeric(
           *cost, Parameters(row, layout.bias, layout.scale), 1e-6,
-          Where(info, StateType::kCt, layout, "sign " + std::to_string(sign)));
+          Where(info, Ct(), layout, "sign " + std::to_string(sign)));
     }
   }
 }
@@ -409,14 +416,14 @@ TEST(MeasurementFactor, JacobianWithHeadingNearTheWrap) {
   for (const SensorTypeInfo& info : SensorTypes()) {
     for (const Layout& layout : LayoutsFor(info)) {
       for (double phi : {kPi - 1e-3, -kPi + 1e-3}) {
-        Row row = RandomRow(rng, info, StateType::kCt);
+        Row row = RandomRow(rng, info, Ct());
         for (auto& s : row.states) s[3] = phi;
-        row.y = NoiseFree(info, StateType::kCt, row, layout.bias, layout.scale);
+        row.y = NoiseFree(info, Ct(), row, layout.bias, layout.scale);
         const Eigen::MatrixXd l = SqrtInfo(RandomCovariance(rng, info.dim));
-        auto cost = MakeCost(info, StateType::kCt, row, l, layout);
+        auto cost = MakeCost(info, Ct(), row, l, layout);
         ExpectJacobiansMatchNumeric(
             *cost, Parameters(row, layout.bias, layout.scale), 1e-6,
-            Where(info, StateType::kCt, layout, "phi " + std::to_string(phi)));
+            Where(info, Ct(), layout, "phi " + std::to_string(phi)));
       }
     }
   }
@@ -449,11 +456,11 @@ TEST(MeasurementFactor, HandSqrtInformationOfCorrelatedR) {
 TEST(MeasurementFactor, GnssResidualByHandWithCorrelatedR) {
   const SensorTypeInfo& info = *FindSensorType("gnss_position");
   const double y[2] = {11.0, 19.0};
-  for (StateType type : {StateType::kCv, StateType::kCt}) {
+  for (Model type : {Cv(), Ct()}) {
     std::unique_ptr<ceres::CostFunction> cost(
-        info.create(type, y, HandL(), SensorContext(), true, false));
+        info.create(type->index, y, HandL(), SensorContext(), true, false));
     std::vector<double> x = {10.0, 20.0, 1.0, 2.0};
-    if (type == StateType::kCt) x.push_back(0.1);
+    if (type == Ct()) x.push_back(0.1);
     Eigen::VectorXd r;
     std::vector<Eigen::MatrixXd> jac;
     ASSERT_TRUE(Evaluate(*cost, {x, {0.5, -0.3}}, &r, &jac));
@@ -476,7 +483,7 @@ TEST(MeasurementFactor, RangeBearingResidualByHandWithCorrelatedR) {
   c.position[0] = 1.0;
   c.position[1] = 2.0;
   std::unique_ptr<ceres::CostFunction> cost(
-      info.create(StateType::kCv, y, HandL(), c, true, false));
+      info.create(Cv()->index, y, HandL(), c, true, false));
   Eigen::VectorXd r;
   ASSERT_TRUE(
       Evaluate(*cost, {{4.0, 6.0, 0.0, 0.0}, {0.2, 0.05}}, &r, nullptr));
@@ -495,7 +502,7 @@ TEST(MeasurementFactor, RangeResidualByHandWithScaleAndBias) {
   Eigen::MatrixXd l(1, 1);
   l << 5.0;
   std::unique_ptr<ceres::CostFunction> cost(
-      info.create(StateType::kCt, y, l, c, true, true));
+      info.create(Ct()->index, y, l, c, true, true));
   Eigen::VectorXd r;
   ASSERT_TRUE(
       Evaluate(*cost, {{4.0, 6.0, 3.0, 0.2, 0.1}, {0.2}, {0.1}}, &r, nullptr));
@@ -510,7 +517,7 @@ TEST(MeasurementFactor, BearingResidualIsWrapped) {
   Eigen::MatrixXd l(1, 1);
   l << 10.0;
   std::unique_ptr<ceres::CostFunction> cost(
-      info.create(StateType::kCv, y, l, SensorContext(), false, false));
+      info.create(Cv()->index, y, l, SensorContext(), false, false));
   const double b = -kPi + 0.01;
   Eigen::VectorXd r;
   ASSERT_TRUE(Evaluate(*cost, {{10 * std::cos(b), 10 * std::sin(b), 1.0, 1.0}},
@@ -519,7 +526,7 @@ TEST(MeasurementFactor, BearingResidualIsWrapped) {
   // And the other way round: measured -pi + 0.01, true pi - 0.01.
   const double y2[1] = {-kPi + 0.01};
   std::unique_ptr<ceres::CostFunction> cost2(
-      info.create(StateType::kCv, y2, l, SensorContext(), false, false));
+      info.create(Cv()->index, y2, l, SensorContext(), false, false));
   ASSERT_TRUE(Evaluate(
       *cost2, {{10 * std::cos(-b), 10 * std::sin(-b), 1.0, 1.0}}, &r, nullptr));
   EXPECT_NEAR(r[0], 0.2, 1e-12);
@@ -529,7 +536,7 @@ TEST(MeasurementFactor, BearingResidualIsWrapped) {
   Eigen::MatrixXd l2 = Eigen::MatrixXd::Identity(2, 2);
   l2(1, 1) = 10.0;
   std::unique_ptr<ceres::CostFunction> cost3(
-      rb.create(StateType::kCv, y3, l2, SensorContext(), false, false));
+      rb.create(Cv()->index, y3, l2, SensorContext(), false, false));
   ASSERT_TRUE(Evaluate(*cost3, {{10 * std::cos(b), 10 * std::sin(b), 1.0, 1.0}},
                        &r, nullptr));
   EXPECT_NEAR(r[0], 0.5, 1e-12);
@@ -547,7 +554,7 @@ TEST(MeasurementFactor, DistanceResidualByHandUsesBiasRateTimesDt) {
   Eigen::MatrixXd l(1, 1);
   l << 10.0;
   std::unique_ptr<ceres::CostFunction> cost(
-      info.create(StateType::kCv, y, l, c, true, true));
+      info.create(Cv()->index, y, l, c, true, true));
   Eigen::VectorXd r;
   ASSERT_TRUE(Evaluate(
       *cost, {{0.0, 0.0, 1.8, 2.4}, {1.0, 1.0, 3.0, 4.0}, {0.5}, {0.05}}, &r,
@@ -555,7 +562,7 @@ TEST(MeasurementFactor, DistanceResidualByHandUsesBiasRateTimesDt) {
   EXPECT_NEAR(r[0], 1.2, 1e-12);
   // On ct the speed is v itself.
   std::unique_ptr<ceres::CostFunction> ct_cost(
-      info.create(StateType::kCt, y, l, c, true, true));
+      info.create(Ct()->index, y, l, c, true, true));
   ASSERT_TRUE(Evaluate(
       *ct_cost,
       {{0.0, 0.0, 3.0, 1.0, 0.0}, {1.0, 1.0, 5.0, -2.0, 0.3}, {0.5}, {0.05}},
@@ -575,7 +582,7 @@ TEST(MeasurementFactor, HeadingChangeResidualByHandAcrossTheWrap) {
   for (double y0 : {0.03, 0.03 - kTwoPi, 0.03 + kTwoPi}) {
     const double y[1] = {y0};
     std::unique_ptr<ceres::CostFunction> cost(
-        info.create(StateType::kCt, y, l, c, true, true));
+        info.create(Ct()->index, y, l, c, true, true));
     Eigen::VectorXd r;
     ASSERT_TRUE(Evaluate(*cost,
                          {{0.0, 0.0, 3.0, kPi - 0.01, 0.0},
@@ -596,7 +603,7 @@ TEST(MeasurementFactor, YawRateAndSpeedResidualsByHand) {
   const double y[1] = {0.32};
   std::unique_ptr<ceres::CostFunction> yaw(
       FindSensorType("yaw_rate")
-          ->create(StateType::kCt, y, l, SensorContext(), true, true));
+          ->create(Ct()->index, y, l, SensorContext(), true, true));
   Eigen::VectorXd r;
   ASSERT_TRUE(
       Evaluate(*yaw, {{0.0, 0.0, 3.0, 1.0, 0.3}, {0.01}, {0.02}}, &r, nullptr));
@@ -605,7 +612,7 @@ TEST(MeasurementFactor, YawRateAndSpeedResidualsByHand) {
   l << 10.0;
   const double ys[1] = {5.2};
   std::unique_ptr<ceres::CostFunction> speed(FindSensorType("speed")->create(
-      StateType::kCv, ys, l, SensorContext(), false, false));
+      Cv()->index, ys, l, SensorContext(), false, false));
   ASSERT_TRUE(Evaluate(*speed, {{7.0, 8.0, 3.0, 4.0}}, &r, nullptr));
   EXPECT_NEAR(r[0], 2.0, 1e-12);
 }
@@ -618,13 +625,13 @@ TEST(MeasurementFactor, DegenerateGeometryIsFinite) {
   for (const char* name :
        {"range", "bearing", "range_bearing", "speed", "distance"}) {
     const SensorTypeInfo& info = *FindSensorType(name);
-    for (StateType type : StatesFor(info)) {
+    for (Model type : StatesFor(info)) {
       for (const Layout& layout : LayoutsFor(info)) {
         Row row = RandomRow(rng, info, type);
         for (auto& s : row.states) {
           s[0] = row.context.position[0];
           s[1] = row.context.position[1];
-          if (type == StateType::kCv) {
+          if (type == Cv()) {
             s[2] = 0.0;
             s[3] = 0.0;
           } else {
@@ -644,6 +651,50 @@ TEST(MeasurementFactor, DegenerateGeometryIsFinite) {
               << Where(info, type, layout, "jacobian") << "\n"
               << j;
         }
+      }
+    }
+  }
+}
+
+// A row tied to a state a little apart (SensorContext::offset): its cost at
+// x is the cost of the same row without an offset at the state moved by
+// the motion model's mean over the offset, f(x, offset), for every type,
+// state type and layout; and its Jacobian still matches the numeric one.
+TEST(MeasurementFactor, OffsetRowIsPredictedFromTheMovedState) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> offset(-2e-3, 2e-3);
+  for (const SensorTypeInfo& info : SensorTypes()) {
+    for (Model type : StatesFor(info)) {
+      for (const Layout& layout : LayoutsFor(info)) {
+        Row row = RandomRow(rng, info, type);
+        const Eigen::MatrixXd l = SqrtInfo(RandomCovariance(rng, info.dim));
+        row.y = NoiseFree(info, type, row, layout.bias, layout.scale);
+        Row shifted = row;
+        for (int s = 0; s < info.num_states; ++s) {
+          shifted.context.offset[s] = offset(rng);
+        }
+        // The moved states, and the same row at them without an offset.
+        Row moved = row;
+        for (int s = 0; s < info.num_states; ++s) {
+          type->propagate(row.states[s].data(), shifted.context.offset[s],
+                          moved.states[s].data());
+        }
+        auto with_offset = MakeCost(info, type, shifted, l, layout);
+        auto at_moved = MakeCost(info, type, moved, l, layout);
+        Eigen::VectorXd r1, r2;
+        ASSERT_TRUE(Evaluate(*with_offset,
+                             Parameters(row, layout.bias, layout.scale), &r1,
+                             nullptr));
+        ASSERT_TRUE(Evaluate(*at_moved,
+                             Parameters(moved, layout.bias, layout.scale), &r2,
+                             nullptr));
+        for (int i = 0; i < info.dim; ++i) {
+          EXPECT_NEAR(r1[i], r2[i], 1e-9 * std::max(1.0, std::abs(r2[i])))
+              << Where(info, type, layout, "component " + std::to_string(i));
+        }
+        ExpectJacobiansMatchNumeric(*with_offset,
+                                    Parameters(row, layout.bias, layout.scale),
+                                    1e-5, Where(info, type, layout, "offset"));
       }
     }
   }

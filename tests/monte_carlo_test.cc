@@ -13,8 +13,10 @@
 // state, at an index drawn uniformly from a random generator seeded apart
 // from the simulation (so the choice is independent of the errors). Under a
 // consistent estimator each of these M values is chi2(n), independent, and
-// their mean is chi2(M n) / M: it must lie in the 95 % interval
-// [chi2_0.025(M n), chi2_0.975(M n)] / M.
+// their mean is chi2(M n) / M: it must lie in the 99.9 % interval
+// [chi2_0.0005(M n), chi2_0.9995(M n)] / M. (99.9 %, not 95 %: the suite
+// makes about 15 such checks over the scenarios, and at 95 % each one of
+// them would fail by chance in about half of all runs.)
 // The same holds exactly for a constant bias (one estimate per run) and for
 // the last state of a random-walk bias (the simulator reports the true bias at
 // the sensor's last row).
@@ -22,7 +24,7 @@
 // A second, narrower check uses every state: the per-run mean NEES over all
 // states, m_j, is one value per run, the m_j are independent and identically
 // distributed with expectation n under consistency (whatever the correlation
-// inside a run), so their mean must lie within 1.96 standard errors of n, the
+// inside a run), so their mean must lie within 3.29 standard errors of n, the
 // standard error estimated from the spread of the m_j between runs (central
 // limit theorem over M = 100 runs).
 //
@@ -195,7 +197,7 @@ RunResult RunOnce(const Setup& setup, const Scenario& scenario, uint64_t seed) {
     }
     Eigen::VectorXd e = result.x[k] - sim.x[k];
     for (int i = 0; i < n; ++i) {
-      if (StateIsAngle(setup.state, i)) e[i] = WrapAngle(e[i]);
+      if (setup.motion->IsAngle(i)) e[i] = WrapAngle(e[i]);
       run.component_sum[i] += e[i] * e[i] / result.P[k](i, i);
     }
     run.nees[k] = Nees(e, result.P[k], all);
@@ -248,11 +250,13 @@ std::vector<RunResult> RunAll(const Setup& setup, const Scenario& scenario) {
   return runs;
 }
 
-// The 95 % interval of the mean of M independent chi2(d) values.
+// The 99.9 % interval of the mean of M independent chi2(d) values.
 void ChiSquareInterval(int M, int d, double* low, double* high) {
-  *low = ChiSquareQuantile(0.025, M * d) / M;
-  *high = ChiSquareQuantile(0.975, M * d) / M;
+  *low = ChiSquareQuantile(0.0005, M * d) / M;
+  *high = ChiSquareQuantile(0.9995, M * d) / M;
 }
+// The two-sided 99.9 % normal quantile.
+constexpr double kZ = 3.2905;
 
 class MonteCarlo : public ::testing::TestWithParam<Scenario> {};
 
@@ -283,7 +287,7 @@ TEST_P(MonteCarlo, SmoothedStatesAreConsistentAndBeatRawMeasurements) {
 
   // Every state of every run: the per-run means are independent across
   // runs, so their mean has the standard error of the between-run spread
-  // (asserted too, with the normal 95 % interval: it is 4x narrower than the
+  // (asserted too, with the normal 99.9 % interval: narrower than the
   // one-state check and equally sound, the runs being independent).
   std::vector<double> run_means;
   Eigen::VectorXd component = Eigen::VectorXd::Zero(n);
@@ -345,14 +349,14 @@ TEST_P(MonteCarlo, SmoothedStatesAreConsistentAndBeatRawMeasurements) {
     }
   }
   std::printf(
-      "  NEES of one random state per run: %.4f, 95%% interval "
+      "  NEES of one random state per run: %.4f, 99.9%% interval "
       "[%.4f, %.4f]\n",
       nees_random, low, high);
   std::printf(
       "  NEES over all states: %.4f +- %.4f (standard error from the "
       "runs), interval [%.4f, %.4f]\n",
-      mean_of_means, standard_error, n - 1.96 * standard_error,
-      n + 1.96 * standard_error);
+      mean_of_means, standard_error, n - kZ * standard_error,
+      n + kZ * standard_error);
   std::printf("  per component mean e_i^2 / P_ii:");
   for (int i = 0; i < n; ++i) std::printf(" %.4f", component[i]);
   std::printf("\n  time steps whose mean over runs is inside: %.1f %%\n",
@@ -362,7 +366,7 @@ TEST_P(MonteCarlo, SmoothedStatesAreConsistentAndBeatRawMeasurements) {
 
   EXPECT_GE(nees_random, low);
   EXPECT_LE(nees_random, high);
-  EXPECT_LE(std::abs(mean_of_means - n), 1.96 * standard_error);
+  EXPECT_LE(std::abs(mean_of_means - n), kZ * standard_error);
   EXPECT_GT(raw_n, 0);
   EXPECT_LT(rmse, raw_rmse);
 
@@ -372,7 +376,7 @@ TEST_P(MonteCarlo, SmoothedStatesAreConsistentAndBeatRawMeasurements) {
     for (const RunResult* r : runs) bias_nees += r->bias_nees / M;
     double blow, bhigh;
     ChiSquareInterval(M, d, &blow, &bhigh);
-    std::printf("  bias %s NEES %.4f (%d dof), 95%% interval [%.4f, %.4f]\n",
+    std::printf("  bias %s NEES %.4f (%d dof), 99.9%% interval [%.4f, %.4f]\n",
                 scenario.bias_sensor, bias_nees, d, blow, bhigh);
     EXPECT_GE(bias_nees, blow);
     EXPECT_LE(bias_nees, bhigh);

@@ -6,10 +6,14 @@
 // against the process itself: for cv, |r|^2 = (x_b - F x_a)^T Q^-1 (x_b - F
 // x_a); for ct, x_b is drawn by a fine Euler-Maruyama simulation of the
 // continuous process and the whitened residual must have mean 0 and
-// covariance I.
+// covariance I. The ct cost (CtMotionCost) holds its position whitening at
+// a reference point (factors/state_dependent_noise.h): its Jacobian is that
+// of the residual with the whitening held, and without a reference the
+// whitening is taken at the point of evaluation.
 
 #include <cmath>
 #include <cstdint>
+#include <limits>
 #include <memory>
 #include <ostream>
 #include <random>
@@ -19,11 +23,13 @@
 
 #include "Eigen/Cholesky"
 #include "Eigen/Core"
+#include "Eigen/Eigenvalues"
 #include "Eigen/LU"
 #include "ceres/cost_function.h"
 #include "factors/angles.h"
 #include "factors/ct_motion_factor.h"
 #include "factors/cv_motion_factor.h"
+#include "factors/state_dependent_noise.h"
 #include "gtest/gtest.h"
 
 namespace fgs {
@@ -186,6 +192,13 @@ struct CtCase {
   double dt;
 };
 
+// Holds the cost's position whitening at (xa, xb).
+void HoldAt(CtMotionCost* cost, const std::vector<double>& xa,
+            const std::vector<double>& xb) {
+  const double* x[] = {xa.data(), xb.data()};
+  ASSERT_TRUE(cost->SetNoiseReference(x));
+}
+
 TEST(CtMotionFactor, JacobianMatchesNumeric) {
   const std::vector<CtCase> cases = {
       {"moving", {1.0, 2.0, 5.0, 0.3, 0.2}, 0.5},
@@ -200,25 +213,87 @@ TEST(CtMotionFactor, JacobianMatchesNumeric) {
   };
   std::mt19937 rng(5);
   for (const CtCase& c : cases) {
-    std::unique_ptr<ceres::CostFunction> cost(
-        CtMotionFactor::Create(c.dt, 0.3, 0.02));
+    // The whitening held at the point itself (as the solver holds it at its
+    // linearisation point), so that the differences see it constant.
+    CtMotionCost cost(c.dt, 0.3, 0.02);
     const std::vector<double> xb = CtPropagate(c.xa, c.dt);
     // At the noise-free end point, and at perturbed ones.
-    ExpectJacobiansMatchNumeric(*cost, {c.xa, xb}, 2e-6, c.name + " exact");
+    HoldAt(&cost, c.xa, xb);
+    ExpectJacobiansMatchNumeric(cost, {c.xa, xb}, 2e-6, c.name + " exact");
     for (int trial = 0; trial < 3; ++trial) {
-      ExpectJacobiansMatchNumeric(
-          *cost, {Perturb(c.xa, rng, 0.05), Perturb(xb, rng, 0.05)}, 2e-6,
-          c.name + " perturbed");
+      const std::vector<double> a = Perturb(c.xa, rng, 0.05);
+      const std::vector<double> b = Perturb(xb, rng, 0.05);
+      HoldAt(&cost, a, b);
+      ExpectJacobiansMatchNumeric(cost, {a, b}, 2e-6, c.name + " perturbed");
     }
   }
+}
+
+// The whitening held at a reference: at the reference the residual (and
+// its Jacobian) is the one without a reference, whose whitening is taken
+// at the point of evaluation; away from it the position whitening stays
+// the reference's, so the position residual is L e with L fixed, while
+// without a reference L moves with the point.
+TEST(CtMotionFactor, HeldWhiteningIsTheReferencesAndOnlyThere) {
+  std::mt19937 rng(9);
+  const std::vector<double> xa = {1.0, 2.0, 5.0, 0.3, 0.2};
+  const std::vector<double> xb = CtPropagate(xa, 0.5);
+  CtMotionCost held(0.5, 0.3, 0.02), free(0.5, 0.3, 0.02);
+  const std::vector<double> ra = Perturb(xa, rng, 0.1);
+  const std::vector<double> rb = Perturb(xb, rng, 0.1);
+  HoldAt(&held, ra, rb);
+  Eigen::VectorXd r_held, r_free;
+  std::vector<Eigen::MatrixXd> j_held, j_free;
+  ASSERT_TRUE(Evaluate(held, {ra, rb}, &r_held, &j_held));
+  ASSERT_TRUE(Evaluate(free, {ra, rb}, &r_free, &j_free));
+  EXPECT_LT((r_held - r_free).cwiseAbs().maxCoeff(), 1e-12);
+  for (int b = 0; b < 2; ++b) {
+    EXPECT_LT((j_held[b] - j_free[b]).cwiseAbs().maxCoeff(),
+              1e-12 * (1.0 + j_free[b].cwiseAbs().maxCoeff()));
+  }
+  // The position whitening at the reference, from the functor.
+  Eigen::Matrix2d l_ref;
+  ASSERT_TRUE(
+      held.factor().PositionSqrtInformation(ra.data(), rb.data(), &l_ref));
+  // Elsewhere: the held cost keeps l_ref, the free one takes its own.
+  const std::vector<double> a = Perturb(xa, rng, 0.3);
+  std::vector<double> b = Perturb(xb, rng, 0.3);
+  b[2] += 3.0;  // a different speed: a different lateral spread
+  ASSERT_TRUE(Evaluate(held, {a, b}, &r_held, nullptr));
+  ASSERT_TRUE(Evaluate(free, {a, b}, &r_free, nullptr));
+  double dp[2];
+  held.factor().MeanDisplacement<double>(a.data(), b.data(), dp, nullptr,
+                                         nullptr, nullptr);
+  const Eigen::Vector2d e(b[0] - a[0] - dp[0], b[1] - a[1] - dp[1]);
+  const Eigen::Matrix2d l_ref_upper = l_ref.triangularView<Eigen::Upper>();
+  EXPECT_LT((r_held.head<2>() - l_ref_upper * e).cwiseAbs().maxCoeff(),
+            1e-9 * (1.0 + r_held.head<2>().norm()));
+  Eigen::Matrix2d l_here;
+  ASSERT_TRUE(
+      held.factor().PositionSqrtInformation(a.data(), b.data(), &l_here));
+  const Eigen::Matrix2d l_here_upper = l_here.triangularView<Eigen::Upper>();
+  EXPECT_LT((r_free.head<2>() - l_here_upper * e).cwiseAbs().maxCoeff(),
+            1e-9 * (1.0 + r_free.head<2>().norm()));
+  EXPECT_GT((r_held.head<2>() - r_free.head<2>()).norm(),
+            1e-6 * r_free.head<2>().norm());
+  // The speed, heading and turn-rate residuals do not depend on it.
+  EXPECT_LT((r_held.tail<3>() - r_free.tail<3>()).cwiseAbs().maxCoeff(), 1e-12);
+  // A reference where the noise cannot be evaluated is refused, and the
+  // previous one stays.
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const std::vector<double> bad = {nan, nan, nan, nan, nan};
+  const double* x_bad[] = {bad.data(), bad.data()};
+  EXPECT_FALSE(held.SetNoiseReference(x_bad));
+  Eigen::VectorXd r_again;
+  ASSERT_TRUE(Evaluate(held, {a, b}, &r_again, nullptr));
+  EXPECT_EQ(r_again, r_held);
 }
 
 // Both speeds exactly zero, and the end state equal to the start: the
 // lateral variance is then the product term alone. Finite residual and
 // Jacobian, no NaN.
 TEST(CtMotionFactor, AtRestIsFiniteAndWellPosed) {
-  std::unique_ptr<ceres::CostFunction> cost(
-      CtMotionFactor::Create(0.1, 0.3, 0.02));
+  std::unique_ptr<ceres::CostFunction> cost(new CtMotionCost(0.1, 0.3, 0.02));
   const std::vector<double> x = {1.0, 2.0, 0.0, 0.7, 0.0};
   Eigen::VectorXd r;
   std::vector<Eigen::MatrixXd> jac;
@@ -251,7 +326,7 @@ TEST(CtMotionFactor, NoiseFreeTurnHasZeroResidual) {
   };
   for (const CtCase& c : cases) {
     std::unique_ptr<ceres::CostFunction> cost(
-        CtMotionFactor::Create(c.dt, 0.3, 0.02));
+        new CtMotionCost(c.dt, 0.3, 0.02));
     Eigen::VectorXd r;
     ASSERT_TRUE(Evaluate(*cost, {c.xa, CtPropagate(c.xa, c.dt)}, &r, nullptr));
     EXPECT_LT(r.cwiseAbs().maxCoeff(), 1e-6) << c.name << ": " << r.transpose();
@@ -261,8 +336,7 @@ TEST(CtMotionFactor, NoiseFreeTurnHasZeroResidual) {
 // A full turn of heading between the states is the same heading: the
 // factor wraps phi_b - phi_a - omega_a dt.
 TEST(CtMotionFactor, HeadingResidualIsWrapped) {
-  std::unique_ptr<ceres::CostFunction> cost(
-      CtMotionFactor::Create(0.5, 0.3, 0.02));
+  std::unique_ptr<ceres::CostFunction> cost(new CtMotionCost(0.5, 0.3, 0.02));
   const std::vector<double> xa = {0.0, 0.0, 5.0, kPi - 0.01, 0.0};
   std::vector<double> xb = CtPropagate(xa, 0.5);
   Eigen::VectorXd r1, r2;
@@ -320,6 +394,11 @@ struct StatCase {
   std::vector<double> xa;
   double q_speed;
   double q_turn_rate;
+  // The position covariance's model-error floor is active (neither axis's
+  // variance below CtMotionFactor::kMinAxisRatio of the other's): at rest
+  // without turning the exact lateral variance is far below that, and the
+  // factor is deliberately looser there than the process.
+  bool floored = false;
 };
 
 void PrintTo(const StatCase& c, std::ostream* os) { *os << c.name; }
@@ -329,13 +408,17 @@ class CtMotionStatistics : public ::testing::TestWithParam<StatCase> {};
 // The whitened residual of draws from the true process has mean 0 and
 // covariance I. With N samples a mean has standard error 1/sqrt(N), a
 // variance sqrt(2/N) and a correlation 1/sqrt(N); each entry must lie within
-// 5 standard errors.
+// 5 standard errors. Where the floor is active the position part is
+// conservative instead: its covariance's larger eigenvalue is 1, the
+// smaller one at most 1 (the floor only adds variance, along one axis).
 TEST_P(CtMotionStatistics, WhitenedResidualIsStandardNormal) {
   const StatCase& c = GetParam();
   const double dt = 0.5;
   const int kSamples = 6000;
+  // No reference: each draw is whitened by the covariance at its own end
+  // points.
   std::unique_ptr<ceres::CostFunction> cost(
-      CtMotionFactor::Create(dt, c.q_speed, c.q_turn_rate));
+      new CtMotionCost(dt, c.q_speed, c.q_turn_rate));
   std::mt19937_64 rng(20240);
   Eigen::VectorXd mean = Eigen::VectorXd::Zero(5);
   Eigen::MatrixXd second = Eigen::MatrixXd::Zero(5, 5);
@@ -360,11 +443,19 @@ TEST_P(CtMotionStatistics, WhitenedResidualIsStandardNormal) {
   SCOPED_TRACE(summary.str());
   for (int i = 0; i < 5; ++i) {
     EXPECT_NEAR(mean[i], 0.0, 5 * se_mean) << "mean of " << names[i];
+    if (c.floored && i < 2) continue;  // the position part: below
     EXPECT_NEAR(cov(i, i), 1.0, 5 * se_var) << "variance of " << names[i];
     for (int j = 0; j < i; ++j) {
       EXPECT_NEAR(cov(i, j), 0.0, 5 * se_cov)
           << "covariance of " << names[i] << " and " << names[j];
     }
+  }
+  if (c.floored) {
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix2d> eig(
+        Eigen::Matrix2d(cov.topLeftCorner(2, 2)));
+    EXPECT_NEAR(eig.eigenvalues()[1], 1.0, 5 * se_var) << "the unfloored axis";
+    EXPECT_GT(eig.eigenvalues()[0], 0.0);
+    EXPECT_LE(eig.eigenvalues()[0], 1.0 + 5 * se_var) << "the floored axis";
   }
 }
 
@@ -373,7 +464,7 @@ INSTANTIATE_TEST_SUITE_P(
     ::testing::Values(
         StatCase{"Moving", {0.0, 0.0, 5.0, 0.4, 0.1}, 0.5, 0.05},
         StatCase{"MovingNearWrap", {0.0, 0.0, 5.0, kPi - 0.05, 0.2}, 0.5, 0.05},
-        StatCase{"AtRest", {0.0, 0.0, 0.0, 0.4, 0.0}, 0.5, 0.05},
+        StatCase{"AtRest", {0.0, 0.0, 0.0, 0.4, 0.0}, 0.5, 0.05, true},
         StatCase{"SpinningAtRest", {0.0, 0.0, 0.0, 0.4, 0.5}, 0.5, 0.05},
         StatCase{"FastTurn", {0.0, 0.0, 5.0, 0.4, 2.0}, 0.5, 0.05},
         StatCase{"TurnScenario", {0.0, 0.0, 8.0, 0.5, 0.05}, 0.05, 0.002}),

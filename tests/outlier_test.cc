@@ -115,13 +115,14 @@ std::vector<Totals> RunScenario(const std::string& name, double duration) {
         ++t.states;
       }
       t.corrupted += static_cast<int>(corrupted.size());
-      int counted = 0;
-      for (const SmootherResult::GatedRow& g : result.gated) {
+      int64_t counted = 0;
+      for (const GatedRow& g : result.gated.rows()) {
         ++t.gated;
         if (corrupted.count(g.row) > 0) ++t.gated_corrupted;
       }
-      for (int c : result.gated_per_sensor) counted += c;
-      EXPECT_EQ(counted, static_cast<int>(result.gated.size()));
+      for (int64_t c : result.gated.per_sensor()) counted += c;
+      EXPECT_EQ(counted, static_cast<int64_t>(result.gated.rows().size()));
+      EXPECT_EQ(counted, result.gated.total());
     }
   }
   for (size_t v = 0; v < variants.size(); ++v) {

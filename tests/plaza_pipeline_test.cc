@@ -1,8 +1,9 @@
 // The Plaza2 pipeline (tools/plaza_pipeline.sh, docs/plaza2.md) on real
-// data: ../shared/data/plaza2, cut to its first 120 s to keep the test short
-// (the converter takes any folder of that shape). Converts, calibrates with
-// the truth, smooths with and without the calibration, and checks that the
-// calibration lowers the position error, and what it found.
+// data: data/plaza2 (a copy of the public Plaza2 data), cut to its first
+// 120 s to keep the test short (the converter takes any folder of that
+// shape). Converts, calibrates with the truth, smooths with and without the
+// calibration, and checks that the calibration lowers the position error,
+// and what it found.
 
 #include <sys/wait.h>
 
@@ -47,7 +48,7 @@ double FirstTime(const std::string& path) {
 }
 
 TEST(PlazaPipeline, CalibrationLowersThePositionError) {
-  const std::string data = testing::SharedDir() + "/data/plaza2";
+  const std::string data = testing::SourceDir() + "/data/plaza2";
   const std::string dir = MakeTempDir();
   const std::string in = dir + "/plaza2_120s";
   const std::string work = dir + "/work";

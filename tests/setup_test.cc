@@ -134,8 +134,13 @@ Eigen::MatrixXd M2(double a, double b, double c, double d) {
 TEST(ParseSetup, CvFields) {
   const fgs::Setup s = MustParse(kCvSetup, "cv.yaml");
   EXPECT_EQ(s.path, "cv.yaml");
-  EXPECT_EQ(s.state, StateType::kCv);
-  EXPECT_EQ(s.q, 0.35);
+  ASSERT_NE(s.motion, nullptr);
+  EXPECT_EQ(s.motion, FindMotionModel("cv"));
+  EXPECT_STREQ(s.motion->name, "cv");
+  EXPECT_EQ(s.state_dim(), 4);
+  EXPECT_EQ(s.motion_noise, std::vector<double>({0.35}));
+  EXPECT_EQ(s.AlongTrackQ(), 0.35);
+  EXPECT_EQ(s.time_resolution, kDefaultTimeResolution);
   EXPECT_EQ(s.prior_t, 1.5);
   EXPECT_EQ(s.prior_mean, Eigen::Vector4d(0.1, -2, 3.25, 1e-3));
   EXPECT_EQ(s.prior_cov, Diag({1, 0.3, 3, 0.1}));
@@ -223,10 +228,14 @@ TEST(ParseSetup, CvFields) {
 
 TEST(ParseSetup, CtFields) {
   const fgs::Setup s = MustParse(kCtSetup, "ct.yaml");
-  EXPECT_EQ(s.state, StateType::kCt);
+  ASSERT_NE(s.motion, nullptr);
+  EXPECT_EQ(s.motion, FindMotionModel("ct"));
+  EXPECT_STREQ(s.motion->name, "ct");
   EXPECT_EQ(s.state_dim(), 5);
-  EXPECT_EQ(s.q_speed, 0.05);
-  EXPECT_EQ(s.q_turn_rate, 0.002);
+  // In the model's noise_names order: q_speed, q_turn_rate.
+  EXPECT_EQ(s.motion->noise_names,
+            std::vector<std::string>({"q_speed", "q_turn_rate"}));
+  EXPECT_EQ(s.motion_noise, std::vector<double>({0.05, 0.002}));
   EXPECT_EQ(s.AlongTrackQ(), 0.05);
   EXPECT_EQ(s.prior_t, 0.0);  // the default
   Eigen::VectorXd mean(5);
@@ -306,10 +315,9 @@ void ExpectParameterEqual(const ParameterSpec& a, const ParameterSpec& b,
 
 // Every field, bit for bit (Eigen's == compares exactly).
 void ExpectSetupsEqual(const fgs::Setup& a, const fgs::Setup& b) {
-  EXPECT_EQ(a.state, b.state);
-  EXPECT_EQ(a.q, b.q);
-  EXPECT_EQ(a.q_speed, b.q_speed);
-  EXPECT_EQ(a.q_turn_rate, b.q_turn_rate);
+  EXPECT_EQ(a.motion, b.motion);
+  EXPECT_EQ(a.motion_noise, b.motion_noise);
+  EXPECT_EQ(a.time_resolution, b.time_resolution);
   EXPECT_EQ(a.prior_t, b.prior_t);
   EXPECT_EQ(a.prior_mean, b.prior_mean);
   EXPECT_EQ(a.prior_cov, b.prior_cov);
@@ -331,6 +339,25 @@ void ExpectSetupsEqual(const fgs::Setup& a, const fgs::Setup& b) {
   }
 }
 
+TEST(ParseSetup, TimeResolutionAndSensorNames) {
+  const fgs::Setup d = MustParse(kCvSetup, "cv.yaml");
+  EXPECT_EQ(d.time_resolution, kDefaultTimeResolution);
+  const std::vector<std::string> names = d.SensorNames();
+  ASSERT_EQ(names.size(), d.sensors.size());
+  for (size_t i = 0; i < names.size(); ++i) {
+    EXPECT_EQ(names[i], d.sensors[i].name);
+    EXPECT_EQ(d.FindSensor(names[i]), static_cast<int>(i));
+  }
+  const fgs::Setup s =
+      MustParse(std::string("time_resolution: 0.002\n") + kCvSetup, "t.yaml");
+  EXPECT_EQ(s.time_resolution, 0.002);
+  // Written back only when it is not the default, and read back the same.
+  const std::string yaml = SetupToYaml(s);
+  EXPECT_NE(yaml.find("time_resolution"), std::string::npos) << yaml;
+  EXPECT_EQ(MustParse(yaml, "b.yaml").time_resolution, 0.002);
+  EXPECT_EQ(SetupToYaml(d).find("time_resolution"), std::string::npos);
+}
+
 TEST(SetupToYaml, RoundTripsEveryField) {
   for (const char* text : {kCvSetup, kCtSetup}) {
     const fgs::Setup a = MustParse(text, "a.yaml");
@@ -349,7 +376,7 @@ TEST(SetupToYaml, RoundTripsEveryField) {
 // variance.
 TEST(SetupToYaml, RoundTripsAwkwardValuesExactly) {
   fgs::Setup a = MustParse(kCvSetup, "a.yaml");
-  a.q = 1.0 / 3.0;
+  a.motion_noise[0] = 1.0 / 3.0;  // q
   a.prior_t = -12345.678901234567;
   a.prior_mean << 0.1, 1e-300, -7.0 / 11.0, 6.02214076e23;
   a.prior_cov(0, 1) = a.prior_cov(1, 0) = 0.1 / 3.0;
@@ -390,7 +417,7 @@ TEST(ParseSetup, FaultsNameFileLineAndWhat) {
       {head + "  g:\n    type: gnss_position\n    R: [[1, 2], [2, 1]]\n",
        "bad.yaml:7: ", "not symmetric positive definite"},
       {head + "  g:\n    type: yaw_rate\n    std: [0.1]\n",
-       "bad.yaml:6: ", "needs a ct state"},
+       "bad.yaml:6: ", "which a cv state does not have"},
       {head + "  g:\n    type: gnss_position\n    std: [1, 1, 1]\n",
        "bad.yaml:7: ", "must have 2 values"},
       {head + "  g:\n    type: gnss_position\n    std: [1, 1]\n"
@@ -399,6 +426,11 @@ TEST(ParseSetup, FaultsNameFileLineAndWhat) {
       {head + "  g:\n    type: range\n    std: [0.1]\n"
               "    bias: {model: random_walk, prior_std: [1]}\n",
        "bad.yaml:8: ", "random_walk needs q"},
+      {"state: ca\n" + head.substr(head.find('\n') + 1),
+       "bad.yaml:1: ", "state must be one of cv, ct"},
+      {"time_resolution: 2\n" + head +
+           "  g: {type: gnss_position, std: [1, 1]}\n",
+       "bad.yaml:1: ", "time_resolution must be at most 1 s"},
       {"state: cv\nmotion: {q: one}\n", "bad.yaml:2: ", "not a number"},
       {"state: cv\nmotion: {q: 1\n", "bad.yaml:", "invalid YAML"},
   };

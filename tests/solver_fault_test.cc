@@ -2,7 +2,8 @@
 // and a parameter the data do not determine. Through fgs_smooth (one line on
 // stderr that names the log, a non-zero exit, no output file; with
 // --allow_unconverged a written result and a warning) and at the library
-// level (SolveGraph, PolishAndComputeCovariances, SmoothLog).
+// level (the solver core's Minimize and Linearize, SolveInStages on either
+// solver, SmoothLog).
 
 #include <algorithm>
 #include <cmath>
@@ -17,8 +18,11 @@
 #include "problems/setup.h"
 #include "problems/simulator.h"
 #include "solver/batch_smoother.h"
+#include "solver/core/block_qr.h"
+#include "solver/core/linearizer.h"
+#include "solver/core/trust_region.h"
 #include "solver/initializer.h"
-#include "solver/linearization.h"
+#include "solver/solve_stages.h"
 #include "tests/test_util.h"
 
 namespace fgs {
@@ -75,9 +79,24 @@ TEST(FgsSmoothFaults, AllowUnconvergedWritesTheResultWithAWarning) {
       Flags(Data("turn", "setup.yaml"), Data("turn", "log.csv"), out) +
           " --max_iterations=1 --allow_unconverged");
   EXPECT_EQ(r.exit_code, 0) << r.err;
-  EXPECT_EQ(Lines(r.err), 1) << r.err;
-  EXPECT_NE(r.err.find("warning"), std::string::npos) << r.err;
-  EXPECT_NE(r.err.find("did not converge"), std::string::npos) << r.err;
+  // The first line is the warning that it did not converge; the fit report
+  // (solver/core/fit_report.h) may add a warning for a group an unconverged
+  // estimate does not fit. Warnings only, no error.
+  ASSERT_GE(Lines(r.err), 1) << r.err;
+  const std::string first = r.err.substr(0, r.err.find('\n'));
+  EXPECT_EQ(first.rfind("fgs_smooth: warning: ", 0), 0u) << r.err;
+  EXPECT_NE(first.find("did not converge"), std::string::npos) << r.err;
+  size_t at = 0;
+  for (int line = 0; line < Lines(r.err); ++line) {
+    const size_t end = r.err.find('\n', at);
+    const std::string text = r.err.substr(at, end - at);
+    EXPECT_EQ(text.rfind("fgs_smooth: warning: ", 0), 0u) << text;
+    if (line > 0) {
+      EXPECT_NE(text.find("does not fit"), std::string::npos) << text;
+    }
+    at = end + 1;
+  }
+  EXPECT_EQ(r.err.find("error"), std::string::npos) << r.err;
   EXPECT_NE(r.out.find("NOT converged"), std::string::npos) << r.out;
   ASSERT_TRUE(FileExists(out));
   const std::string text = ReadText(out);
@@ -168,7 +187,7 @@ TEST(SmoothLogFaults,
   SmootherResult result;
   Status s = SmoothLog(setup, rows, "log.csv", SmootherOptions(), &result);
   ASSERT_FALSE(s.ok());
-  EXPECT_NE(s.message().find("log.csv: covariance: bias gnss is not "
+  EXPECT_NE(s.message().find("log.csv: bias gnss is not "
                              "determined by the data"),
             std::string::npos)
       << s.message();
@@ -251,27 +270,61 @@ TEST(SolverFaults, NonFiniteOrFailingCostIsReportedNotSolved) {
   const fgs::Setup setup = Parse(kGnss);
   const std::vector<Measurement> rows = Simulated(setup, 20.0);
   for (bool nan : {true, false}) {
+    const std::string what = nan ? "NaN" : "failing";
     FactorGraph graph;
     ASSERT_TRUE(BuildFactorGraph(setup, rows, "log.csv", &graph).ok());
     InitializeStates(InitialGuess::kSmoother, &graph);
     ceres::CostFunction* bad =
         nan ? new NanCost(graph.dim) : new FailingCost(graph.dim);
-    graph.problem->AddResidualBlock(bad, nullptr, graph.state(7));
-    ceres::Solver::Summary summary;
-    bool converged = true;
-    SmootherOptions options;
-    options.allow_unconverged = true;  // no excuse to write it anyway
-    const Status s = SolveGraph(options, &graph, &summary, &converged);
-    EXPECT_FALSE(s.ok()) << (nan ? "NaN" : "failing");
-    EXPECT_FALSE(converged);
-    // The covariance step refuses it too.
-    std::vector<Eigen::MatrixXd> covs;
+    // Tagged as a row of gnss (the 8th), so that a fault names it.
+    ResidualBlock tag;
+    tag.kind = ResidualKind::kMeasurement;
+    tag.sensor = 0;
+    tag.row = 7;
+    const int bad_residual = graph.problem->AddResidualBlock(
+        bad, nullptr, {graph.state_block[7]}, tag);
+    const std::vector<int> blocks = graph.OrderedBlocks();
+    const Ordering ordering(*graph.problem, blocks);
+    const std::vector<double> start = SaveValues(*graph.problem, ordering);
+    // The solver core refuses to start from it, naming the row.
+    TrustRegionSummary summary;
+    std::unique_ptr<BlockQr> factorization;
+    const Status s = Minimize(graph.problem, ordering, TrustRegionOptions(),
+                              &summary, &factorization);
+    EXPECT_FALSE(s.ok()) << what;
+    EXPECT_FALSE(summary.converged()) << what;
+    EXPECT_EQ(factorization, nullptr) << what;
+    EXPECT_NE(s.message().find("not finite"), std::string::npos) << s.message();
+    EXPECT_NE(s.message().find("log.csv:" + std::to_string(rows[7].line) + ":"),
+              std::string::npos)
+        << s.message();
+    // Nothing moved.
+    EXPECT_EQ(SaveValues(*graph.problem, ordering), start) << what;
+    // Both solvers of the staged solve refuse it, with allow-anything
+    // options (no excuse to write it anyway).
+    for (bool use_ceres : {false, true}) {
+      StagedSolveOptions options;
+      options.use_ceres = use_ceres;
+      StagedSolveResult result;
+      const Status staged =
+          SolveInStages(graph.problem, {}, blocks, options, &result);
+      EXPECT_FALSE(staged.ok()) << what << (use_ceres ? " ceres" : " core");
+      EXPECT_FALSE(result.converged);
+      EXPECT_NE(staged.message().find("not finite"), std::string::npos)
+          << staged.message();
+    }
+    // The cost and the linearisation (the covariances' source) refuse it
+    // too, naming the residual.
     double cost = 0.0;
-    bool settled = false;
-    const Status c = PolishAndComputeCovariances(graph.OrderedBlocks(), &graph,
-                                                 &covs, &cost, &settled);
-    EXPECT_FALSE(c.ok());
-    EXPECT_NE(c.message().find("not finite"), std::string::npos) << c.message();
+    const EvaluationFault e = EvaluateCost(*graph.problem, &cost);
+    EXPECT_TRUE(e.failed()) << what;
+    EXPECT_EQ(e.residual, bad_residual) << what;
+    BlockQr qr(ordering.sizes());
+    const EvaluationFault l = Linearize(*graph.problem, ordering, &qr, &cost);
+    EXPECT_TRUE(l.failed()) << what;
+    EXPECT_EQ(l.residual, bad_residual) << what;
+    EXPECT_NE(std::string(l.what).find("not finite"), std::string::npos)
+        << l.what;
   }
 }
 
@@ -284,8 +337,7 @@ TEST(SmoothLogFaults, InfiniteCostNamesTheRow) {
       SmoothLog(setup, rows, "log.csv", SmootherOptions(), &result);
   ASSERT_FALSE(s.ok());
   EXPECT_EQ(s.message().rfind("log.csv:" + std::to_string(rows[12].line) +
-                                  ": the cost of this row (sensor 'gnss') is "
-                                  "not finite",
+                                  ": the cost is not finite (sensor 'gnss')",
                               0),
             0u)
       << s.message();

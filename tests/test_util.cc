@@ -14,7 +14,7 @@
 
 namespace fgs::testing {
 
-std::string SharedDir() { return FGS_SHARED_DIR; }
+std::string TestDataDir() { return FGS_SOURCE_DIR "/tests/data"; }
 std::string SourceDir() { return FGS_SOURCE_DIR; }
 std::string BinaryDir() { return FGS_BINARY_DIR; }
 

@@ -9,8 +9,9 @@
 
 namespace fgs::testing {
 
-// ../shared beside the clone (checks/, data/).
-std::string SharedDir();
+// tests/data in the source tree: copies of the public checks (linear_rts/,
+// hard/, compare_estimates.py), checked by scripts/check_copies.sh.
+std::string TestDataDir();
 // The source tree (data/ holds the example scenarios).
 std::string SourceDir();
 // The build tree (the programs).
