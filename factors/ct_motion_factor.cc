@@ -127,12 +127,12 @@ CtMotionFactor::CtMotionFactor(double dt, double q_speed, double q_turn_rate,
   turn_sqrt_info_ = cov.inverse().llt().matrixU();
 }
 
-bool CtMotionFactor::PositionSqrtInformation(const double* xa,
-                                             const double* xb,
+bool CtMotionFactor::PositionSqrtInformation(const double* xa, const double* xb,
                                              Eigen::Matrix2d* l) const {
   double dp[2], node_v[kNodes], node_cos[kNodes], node_sin[kNodes];
   MeanDisplacement<double>(xa, xb, dp, node_v, node_cos, node_sin);
-  const double phi_b = xa[3] + xa[4] * dt_ + WrapAngle(xb[3] - xa[3] - xa[4] * dt_);
+  const double phi_b =
+      xa[3] + xa[4] * dt_ + WrapAngle(xb[3] - xa[3] - xa[4] * dt_);
   // Mid-interval heading of the Hermite mean: phi(dt/2).
   const double phi_mid = 0.5 * (xa[3] + phi_b) + dt_ / 8.0 * (xa[4] - xb[4]);
   const double c = std::cos(phi_mid), s = std::sin(phi_mid);
@@ -169,18 +169,19 @@ bool CtMotionFactor::PositionSqrtInformation(const double* xa,
   const Eigen::Matrix2d world = m.transpose() * axes * m;
   if (!world.allFinite()) return false;
   Eigen::LLT<Eigen::Matrix2d> llt(world.inverse());
-  if (llt.info() != Eigen::Success || !world.inverse().allFinite()) return false;
+  if (llt.info() != Eigen::Success || !world.inverse().allFinite())
+    return false;
   *l = llt.matrixU();
   return l->allFinite();
 }
 
 CtMotionCost::CtMotionCost(double dt, double q_speed, double q_turn_rate)
     : whitening_(std::make_unique<CtMotionFactor::Whitening>()) {
-  auto* factor =
-      new CtMotionFactor(dt, q_speed, q_turn_rate, whitening_.get());
+  auto* factor = new CtMotionFactor(dt, q_speed, q_turn_rate, whitening_.get());
   factor_ = factor;
-  autodiff_ = std::make_unique<
-      ceres::AutoDiffCostFunction<CtMotionFactor, 5, 5, 5>>(factor);
+  autodiff_ =
+      std::make_unique<ceres::AutoDiffCostFunction<CtMotionFactor, 5, 5, 5>>(
+          factor);
   set_num_residuals(5);
   mutable_parameter_block_sizes()->assign({5, 5});
 }

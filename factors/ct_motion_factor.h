@@ -121,13 +121,13 @@ class CtMotionFactor {
   // Hermite through phi_a, omega_a, phi_b, omega_b on the branch of phi_a),
   // and optionally the speed and the heading's cosine and sine at the nodes.
   template <typename T>
-  void MeanDisplacement(const T* xa, const T* xb, T* dp, T* node_v,
-                        T* node_cos, T* node_sin) const {
+  void MeanDisplacement(const T* xa, const T* xb, T* dp, T* node_v, T* node_cos,
+                        T* node_sin) const {
     using std::cos;
     using std::sin;
     const T dv = xb[2] - xa[2];
-    const T phi_b = xa[3] + xa[4] * T(dt_) +
-                    WrapAngle(xb[3] - xa[3] - xa[4] * T(dt_));
+    const T phi_b =
+        xa[3] + xa[4] * T(dt_) + WrapAngle(xb[3] - xa[3] - xa[4] * T(dt_));
     dp[0] = T(0.0);
     dp[1] = T(0.0);
     for (int k = 0; k < kNodes; ++k) {

@@ -78,8 +78,7 @@ struct GnssPositionModel {
     h[0] = x[0][0];
     h[1] = x[0][1];
   }
-  static bool InvertPosition(const double* y, const SensorContext&,
-                             double* p) {
+  static bool InvertPosition(const double* y, const SensorContext&, double* p) {
     p[0] = y[0];
     p[1] = y[1];
     return true;

@@ -7,6 +7,20 @@
 #include "factors/state_dependent_noise.h"
 
 namespace fgs {
+namespace {
+
+// A Newton step below the rounding of the state it moves: the residual is
+// as small as double precision makes it. (A stiff whitening, such as a ct
+// factor's lateral one at 1e5 per metre, turns a position's rounding at a
+// few hundred metres into a whitened residual above any fixed tolerance.)
+bool Negligible(const Eigen::VectorXd& step, const Eigen::VectorXd& x) {
+  for (int i = 0; i < x.size(); ++i) {
+    if (!(std::abs(step[i]) <= 1e-12 * (1.0 + std::abs(x[i])))) return false;
+  }
+  return true;
+}
+
+}  // namespace
 
 bool PredictMotion(ceres::CostFunction* motion, const MotionModelInfo& model,
                    const double* x_a, double dt, MotionPrediction* out) {
@@ -22,8 +36,8 @@ bool PredictMotion(ceres::CostFunction* motion, const MotionModelInfo& model,
   auto evaluate = [&](bool with_a) {
     if (noise != nullptr && !noise->SetNoiseReference(p)) return false;
     double* j[] = {with_a ? a.data() : nullptr, b.data()};
-    return motion->Evaluate(p, r.data(), j) && r.allFinite() &&
-           b.allFinite() && (!with_a || a.allFinite());
+    return motion->Evaluate(p, r.data(), j) && r.allFinite() && b.allFinite() &&
+           (!with_a || a.allFinite());
   };
   bool converged = false;
   for (int it = 0; it < 10; ++it) {
@@ -35,6 +49,10 @@ bool PredictMotion(ceres::CostFunction* motion, const MotionModelInfo& model,
     const Eigen::VectorXd step = b.fullPivLu().solve(r);
     if (!step.allFinite()) return false;
     out->x -= step;
+    if (Negligible(step, out->x)) {
+      converged = true;
+      break;
+    }
   }
   if (!evaluate(true)) return false;
   converged = converged || r.norm() <= 1e-9;
@@ -67,6 +85,10 @@ bool SolveMotionEnd(const ceres::CostFunction& motion, int n,
     const Eigen::VectorXd step = jac.fullPivLu().solve(r);
     if (!step.allFinite()) break;
     x -= step;
+    if (Negligible(step, x) && motion.Evaluate(p, r.data(), nullptr) &&
+        r.allFinite()) {
+      return true;
+    }
   }
   if (motion.Evaluate(p, r.data(), nullptr) && r.allFinite() &&
       r.norm() <= 1e-9) {

@@ -28,7 +28,8 @@ struct MotionPrediction {
 };
 
 // False if the cost cannot be evaluated or Newton's method does not bring
-// the whitened residual below 1e-9 (then *out holds the best x_b found).
+// the whitened residual below 1e-9, or its step below the state's rounding
+// (then *out holds the best x_b found, with its F and Q).
 // The cost is not const: its held noise moves to (x_a, x_b).
 bool PredictMotion(ceres::CostFunction* motion, const MotionModelInfo& model,
                    const double* x_a, double dt, MotionPrediction* out);

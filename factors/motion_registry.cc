@@ -38,7 +38,6 @@ MotionModelInfo Entry(int index) {
   info.dim = State::kDim;
   info.has_heading = State::kHasHeading;
   info.share_nearby_rows = State::kShareNearbyRows;
-  info.linear_motion = State::kLinearMotion;
   for (int i = 0; i < State::kDim; ++i) info.is_angle[i] = State::kIsAngle[i];
   for (const char* name : State::kNoiseNames) info.noise_names.push_back(name);
   info.create_cost = &State::CreateMotionCost;

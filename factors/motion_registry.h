@@ -30,7 +30,6 @@ struct MotionModelInfo {
   int dim = 0;
   bool has_heading = false;
   bool share_nearby_rows = false;
-  bool linear_motion = false;
   bool is_angle[kMaxStateDim] = {};
   std::vector<std::string> noise_names;  // the setup's `motion:` keys
 

@@ -19,8 +19,6 @@
 //                                           away (at most 0.5 s)
 //   FromPositionVelocity(p, v, x)           a state at rest in the rest
 //   AlongTrackQ(noise)                      the density of the speed's noise
-//   kLinearMotion                           the mean motion is linear in x
-//                                           (the start smooths backward)
 //   kShareNearbyRows                        rows may share a state within a
 //                                           tolerance of their own (see
 //                                           problems/factor_graph.h)
@@ -61,7 +59,6 @@ struct CvState {
   static constexpr int kDim = 4;
   // Linear: states any distance apart are exact and harmless.
   static constexpr bool kShareNearbyRows = false;
-  static constexpr bool kLinearMotion = true;
   static constexpr bool kHasHeading = false;
   static constexpr bool kIsAngle[kDim] = {false, false, false, false};
   static constexpr int kNumNoise = 1;
@@ -123,7 +120,6 @@ struct CtState {
   // heading bilinearly: two states tens of milliseconds apart at rest make
   // the cost non-convex there.
   static constexpr bool kShareNearbyRows = true;
-  static constexpr bool kLinearMotion = false;
   static constexpr bool kHasHeading = true;
   static constexpr bool kIsAngle[kDim] = {false, false, false, true, false};
   static constexpr int kNumNoise = 2;

@@ -106,13 +106,17 @@ double FilterUpdate::Iterate(const std::vector<int>& rows,
     Eigen::VectorXd next = s_hat + k_nu;
     Wrap(&next);
     const Eigen::VectorXd step = Difference(next, *s);
+    // A rise of rounding size is no rise: the merit's prior term is a
+    // solve with P_ss, whose condition number small process noises make
+    // large, and the exact Kalman step of a linear update must pass.
+    const double slack = 1e-9 * (1.0 + merit);
     double next_merit = Merit(rows, next, s_hat);
-    for (int h = 0; h < kMaxHalvings && !(next_merit <= merit); ++h) {
+    for (int h = 0; h < kMaxHalvings && !(next_merit <= merit + slack); ++h) {
       next = *s + std::pow(0.5, h + 1) * step;
       Wrap(&next);
       next_merit = Merit(rows, next, s_hat);
     }
-    if (!(next_merit <= merit)) break;  // no step lowers the merit
+    if (!(next_merit <= merit + slack)) break;  // no step lowers the merit
     const double moved = step.dot(pss_ldlt_.solve(step));
     *s = next;
     merit = next_merit;

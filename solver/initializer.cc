@@ -71,8 +71,11 @@ void Filter::Predict(int k) {
       graph_.problem->residual(graph_.motion_residuals[k - 1]).cost.get();
   MotionPrediction p;
   const Eigen::VectorXd x = s_.head(n);
-  if (!PredictMotion(motion, *graph_.motion, x.data(), dt, &p) ||
-      !p.x.allFinite()) {
+  // Not converged but finite: the best prediction found, with its own F
+  // and Q, is still far better than an identity with a unit Q.
+  if (!PredictMotion(motion, *graph_.motion, x.data(), dt, &p) &&
+      !(p.x.allFinite() && p.F.allFinite() && p.Q.allFinite() &&
+        p.F.rows() == n && p.Q.rows() == n)) {
     // Keep going from the mean motion (a state the cost cannot be
     // evaluated at is absurd; the batch solve names it).
     p.x.resize(n);
@@ -401,15 +404,6 @@ void InitializeStates(InitialGuess guess, FactorGraph* graph,
       }
     }
     return;
-  }
-  // The backward pass only where the motion is linear: for a nonlinear
-  // model (ct) its gain extrapolates with the filter's linearisation, and
-  // where the turn rate is high it leaves states whose heading disagrees
-  // with their displacement (a 60 000-row ct log then started in a basin
-  // the solver crossed at a few per cent per step). The forward pass's
-  // states each follow the motion model.
-  if (guess == InitialGuess::kSmoother && !graph->motion->linear_motion) {
-    guess = InitialGuess::kFilter;
   }
   PositionFix fix;
   const bool has_fix = ChooseStartAndAngles(graph, &fix);
