@@ -8,11 +8,20 @@ target_compile_definitions(fgs_test_util PUBLIC
   FGS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
   FGS_BINARY_DIR="${PROJECT_BINARY_DIR}")
 
+# The independent simulator of the hard families (standard library and Eigen
+# only), for tests that link it, and a program that writes a case to a folder.
+add_library(fgs_hard_families STATIC hard_families.cc)
+target_include_directories(fgs_hard_families PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(fgs_hard_families PUBLIC Eigen3::Eigen)
+add_executable(make_hard_case make_hard_case.cc)
+target_link_libraries(make_hard_case PRIVATE fgs_hard_families)
+
 file(GLOB FGS_TEST_SOURCES CONFIGURE_DEPENDS *_test.cc)
 foreach(source ${FGS_TEST_SOURCES})
   get_filename_component(name ${source} NAME_WE)
   add_executable(${name} ${source})
-  target_link_libraries(${name} PRIVATE fgs_test_util GTest::gtest_main)
+  target_link_libraries(${name} PRIVATE fgs_test_util fgs_hard_families
+                        GTest::gtest_main)
   # The programs a test runs must be built first.
   add_dependencies(${name} ${FGS_APPS})
   # Monte-Carlo programs (*_mc_test.cc, monte_carlo_test.cc) carry the
@@ -26,10 +35,3 @@ foreach(source ${FGS_TEST_SOURCES})
                        PROPERTIES TIMEOUT 600 LABELS "${labels}")
 endforeach()
 
-# The independent simulator of the hard families (standard library and Eigen
-# only), for tests that link it, and a program that writes a case to a folder.
-add_library(fgs_hard_families STATIC hard_families.cc)
-target_include_directories(fgs_hard_families PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(fgs_hard_families PUBLIC Eigen3::Eigen)
-add_executable(make_hard_case make_hard_case.cc)
-target_link_libraries(make_hard_case PRIVATE fgs_hard_families)
