@@ -27,6 +27,10 @@ DEFINE_bool(allow_unconverged, false,
             "write the result, with a warning, if the solver did not converge");
 DEFINE_int32(max_iterations, 200,
              "solver iterations at most per stage (1 to 10000)");
+DEFINE_bool(marginal_scales, false,
+            "experimental: estimate each scale by its marginal likelihood "
+            "(the joint maximum over states and scales is biased toward "
+            "larger scales; docs/solver.md)");
 DEFINE_string(solver, "fgs",
               "fgs (Levenberg-Marquardt on the square-root system; default) "
               "or ceres (Ceres's Levenberg-Marquardt, a reference)");
@@ -115,6 +119,7 @@ int main(int argc, char** argv) {
   options.estimate_noise = FLAGS_estimate_noise;
   options.allow_unobservable = FLAGS_allow_unobservable;
   options.allow_unconverged = FLAGS_allow_unconverged;
+  options.scale_log_det = FLAGS_marginal_scales;
   options.max_iterations = FLAGS_max_iterations;
   options.num_threads = FLAGS_threads;
   options.use_ceres = FLAGS_solver == "ceres";

@@ -20,6 +20,10 @@ DEFINE_string(initial_guess, "smoother",
               "the start: smoother (the filter and an RTS pass; default), "
               "filter, prior, or a CSV of states (an estimates or truth file "
               "with t and every state column, interpolated to the states)");
+DEFINE_bool(marginal_scales, false,
+            "experimental: estimate each scale by its marginal likelihood "
+            "(the joint maximum over states and scales is biased toward "
+            "larger scales; docs/solver.md)");
 DEFINE_string(solver, "fgs",
               "fgs (Levenberg-Marquardt on the square-root system; default) "
               "or ceres (Ceres's Levenberg-Marquardt, a reference)");
@@ -80,6 +84,7 @@ int main(int argc, char** argv) {
   options.max_iterations = FLAGS_max_iterations;
   options.num_threads = FLAGS_threads;
   options.allow_unconverged = FLAGS_allow_unconverged;
+  options.scale_log_det = FLAGS_marginal_scales;
   options.progress = fgs::ProgramProgress(FLAGS_quiet);
 
   fgs::Setup setup;

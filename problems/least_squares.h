@@ -51,6 +51,7 @@ enum class ResidualKind : uint8_t {
   kMeasurement,     // a log row
   kParameterPrior,  // the prior of a bias or scale
   kRandomWalk,      // a random-walk bias between-factor
+  kScaleLogDet,  // a scale's marginal-likelihood term (solver/scale_log_det.h)
 };
 
 struct ResidualBlock {

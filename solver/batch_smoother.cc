@@ -5,10 +5,10 @@
 #include <memory>
 
 #include "factors/angles.h"
+#include "factors/motion_prediction.h"
 #include "problems/factor_graph.h"
 #include "problems/state_interpolation.h"
 #include "solver/core/linearizer.h"
-#include "factors/motion_prediction.h"
 #include "solver/determinacy.h"
 #include "solver/solve_stages.h"
 
@@ -186,6 +186,7 @@ Status SmoothLog(const Setup& setup, const std::vector<Measurement>& rows,
   so.max_iterations = options.max_iterations;
   so.num_threads = options.num_threads;
   so.compute_covariances = true;  // the fit report needs the leverage
+  so.scale_log_det = options.scale_log_det;
   so.progress = options.progress;
   StagedSolveResult solved;
   auto named = [&](const Status& s) {
@@ -208,8 +209,8 @@ Status SmoothLog(const Setup& setup, const std::vector<Measurement>& rows,
   const Ordering ordering(*graph.problem, all);
   FGS_RETURN_IF_ERROR(named(
       CheckDeterminedByData(*graph.problem, ordering, solved.covariances)));
-  result->fit = MakeFitReport(*graph.problem, ordering,
-                              solved.factorization.get());
+  result->fit =
+      MakeFitReport(*graph.problem, ordering, solved.factorization.get());
   CollectResult(rows, graph, ordering,
                 options.compute_covariances ? solved.covariances
                                             : std::vector<Eigen::MatrixXd>(),

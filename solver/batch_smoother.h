@@ -42,6 +42,9 @@ struct SmootherOptions {
   int max_iterations = 200;  // per stage
   int num_threads = 1;       // Ceres only
   bool compute_covariances = true;
+  // Experimental: the scales' marginal likelihood (solver/scale_log_det.h)
+  // instead of the joint maximum (the default, as the window's).
+  bool scale_log_det = false;
   // Return the estimate even if the solver did not converge (the status is
   // then Ok and `converged` false).
   bool allow_unconverged = false;

@@ -61,7 +61,8 @@ Status LogsOnlyCovariances(JointProblem& jp,
     const Ordering ordering(problem, order);
     BlockQr qr(ordering.sizes());
     double cost = 0.0;
-    const EvaluationFault f = Linearize(problem, ordering, &qr, &cost, &weights);
+    const EvaluationFault f =
+        Linearize(problem, ordering, &qr, &cost, &weights);
     if (f.failed()) return problem.Fault(f.residual, f.what);
     int bad = -1, component = 0;
     if (qr.Factorize(nullptr, &bad, &component)) {
@@ -92,9 +93,9 @@ Status LogsOnlyCovariances(JointProblem& jp,
       handled = true;
     }
     if (!handled) {
-      return Status::Error("calibration: observability: " +
-                           problem.Label(block) +
-                           " is not determined by the data and priors");
+      return Status::Error(
+          "calibration: observability: " + problem.Label(block) +
+          " is not determined by the data and priors");
     }
   }
 }
@@ -116,16 +117,18 @@ Status RunPass(const Setup& setup, const std::vector<CalibrationLog>& logs,
   pass->order = states;
   for (size_t i = 0; i < shared_blocks.size(); ++i) {
     const int b = jp.Block(shared_blocks[i]);
-    if (b >= 0 && held.count(static_cast<int>(i)) == 0) pass->order.push_back(b);
+    if (b >= 0 && held.count(static_cast<int>(i)) == 0)
+      pass->order.push_back(b);
   }
   StagedSolveOptions so;
   so.use_ceres = options.use_ceres;
   so.max_iterations = options.max_iterations;
   so.num_threads = options.num_threads;
   so.progress = options.progress;
-  const Status s =
-      SolveInStages(&jp.problem(), warm == nullptr ? states : std::vector<int>(),
-                    pass->order, so, &pass->solved);
+  so.scale_log_det = options.scale_log_det;
+  const Status s = SolveInStages(&jp.problem(),
+                                 warm == nullptr ? states : std::vector<int>(),
+                                 pass->order, so, &pass->solved);
   if (!s.ok()) {
     for (size_t i = 0; i < shared_blocks.size(); ++i) {
       if (pass->solved.undetermined_block >= 0 &&
@@ -153,8 +156,7 @@ Status RunPass(const Setup& setup, const std::vector<CalibrationLog>& logs,
       pass->cov[i] = solved.covariances[ordering.position(b)];
     }
   }
-  pass->fit =
-      MakeFitReport(jp.problem(), ordering, solved.factorization.get());
+  pass->fit = MakeFitReport(jp.problem(), ordering, solved.factorization.get());
   if (options.estimate_noise) {
     std::vector<const FactorGraph*> graphs;
     for (const auto& g : jp.graphs()) graphs.push_back(g.get());
@@ -174,8 +176,8 @@ double UpdateNoise(const std::vector<NoiseEstimate>& noise, Setup* work) {
     const Eigen::VectorXd a = work->sensors[s].R.diagonal().cwiseSqrt();
     const Eigen::VectorXd b = n.new_R.diagonal().cwiseSqrt();
     const double uncertainty = std::sqrt(1.0 / (2.0 * n.dof));
-    change = std::max(change, ((b - a).cwiseAbs().cwiseQuotient(a)).maxCoeff() /
-                                  uncertainty);
+    change = std::max(
+        change, ((b - a).cwiseAbs().cwiseQuotient(a)).maxCoeff() / uncertainty);
     work->sensors[s].R = n.new_R;
   }
   return change;

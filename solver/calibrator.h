@@ -63,7 +63,6 @@ namespace fgs {
 // (1/0.9^2 - 1 = 0.23): the estimate is mostly the prior.
 constexpr double kUnobservableStdRatio = 0.9;
 
-
 struct CalibrationLog {
   std::string path;               // names the log in messages
   std::vector<Measurement> rows;  // sorted and checked (ReadLog)
@@ -98,7 +97,9 @@ struct CalibratorOptions {
   // of its statistical uncertainty sqrt(1 / (2 dof)).
   double noise_tolerance = 0.1;
   bool use_ceres = false;  // Ceres's Levenberg-Marquardt (a reference)
-  int num_threads = 1;     // Ceres only
+  // Experimental: the scales' marginal likelihood (solver/scale_log_det.h).
+  bool scale_log_det = false;
+  int num_threads = 1;  // Ceres only
   // Progress lines for long runs (core/progress.h); null: none.
   Progress* progress = nullptr;
 };

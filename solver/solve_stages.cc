@@ -6,6 +6,7 @@
 #include "solver/ceres_solve.h"
 #include "solver/core/linearizer.h"
 #include "solver/core/trust_region.h"
+#include "solver/scale_log_det.h"
 
 namespace fgs {
 namespace {
@@ -64,6 +65,31 @@ Status Stage(LeastSquares* problem, const std::vector<int>& blocks,
   return Status::Ok();
 }
 
+// The factorisation at the final point (made if the stage did not leave
+// one: not converged, or Ceres's answer) and every block's covariance.
+Status Covariances(LeastSquares* problem, const Ordering& ordering,
+                   StagedSolveResult* result, std::unique_ptr<BlockQr>* qr) {
+  if (*qr == nullptr) {
+    *qr = std::make_unique<BlockQr>(ordering.sizes());
+    double c = 0.0;
+    const EvaluationFault g = Linearize(*problem, ordering, qr->get(), &c);
+    if (g.failed()) return problem->Fault(g.residual, g.what);
+    int bad = -1, component = 0;
+    if (!(*qr)->Factorize(nullptr, &bad, &component)) {
+      result->undetermined_block = ordering.block(bad);
+      return Status::Error(problem->Label(ordering.block(bad)) +
+                           " is not determined by the data and priors "
+                           "(component " +
+                           std::to_string(component + 1) + ")");
+    }
+  }
+  (*qr)->MarginalCovariances(&result->covariances);
+  return Status::Ok();
+}
+
+constexpr int kMaxLogDetRounds = 8;
+constexpr double kLogDetTolerance = 1e-4;
+
 }  // namespace
 
 Status SolveInStages(LeastSquares* problem, const std::vector<int>& first,
@@ -83,22 +109,32 @@ Status SolveInStages(LeastSquares* problem, const std::vector<int>& first,
   }
   FGS_RETURN_IF_ERROR(Stage(problem, all, "solving", options, result, &qr));
   if (!options.compute_covariances) return Status::Ok();
-  if (qr == nullptr) {
-    // Not converged (or Ceres's answer): factorise at the final point.
-    qr = std::make_unique<BlockQr>(ordering.sizes());
-    double c = 0.0;
-    const EvaluationFault g = Linearize(*problem, ordering, qr.get(), &c);
-    if (g.failed()) return problem->Fault(g.residual, g.what);
-    int bad = -1, component = 0;
-    if (!qr->Factorize(nullptr, &bad, &component)) {
-      result->undetermined_block = ordering.block(bad);
-      return Status::Error(problem->Label(ordering.block(bad)) +
-                           " is not determined by the data and priors "
-                           "(component " +
-                           std::to_string(component + 1) + ")");
+  FGS_RETURN_IF_ERROR(Covariances(problem, ordering, result, &qr));
+  // The scales' marginal-likelihood terms (scale_log_det.h), their
+  // leverage re-evaluated at each solution until it settles.
+  ScaleLeverage held;
+  for (int round = 0;
+       options.scale_log_det && round < kMaxLogDetRounds && result->converged;
+       ++round) {
+    const ScaleLeverage now = ComputeScaleLeverage(*problem, ordering, *qr);
+    if (now.scale_blocks.empty()) break;
+    bool settled = round > 0;
+    for (size_t s = 0; settled && s < now.leverage.size(); ++s) {
+      settled = std::abs(now.leverage[s] - held.leverage[s]) <=
+                kLogDetTolerance * (1.0 + held.leverage[s]);
     }
+    if (settled) break;
+    SetScaleLogDets(now, problem);
+    held = now;
+    qr.reset();
+    FGS_RETURN_IF_ERROR(Stage(problem, all, "solving", options, result, &qr));
+    FGS_RETURN_IF_ERROR(Covariances(problem, ordering, result, &qr));
   }
-  qr->MarginalCovariances(&result->covariances);
+  if (!held.scale_blocks.empty()) {
+    DeactivateScaleLogDets(problem);
+    double c = 0.0;
+    if (!EvaluateCost(*problem, &c).failed()) result->final_cost = c;
+  }
   result->factorization = std::move(qr);
   return Status::Ok();
 }

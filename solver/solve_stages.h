@@ -29,6 +29,9 @@ struct StagedSolveOptions {
   int max_iterations = 200;  // per stage
   int num_threads = 1;       // Ceres only
   bool compute_covariances = true;
+  // Each estimated scale's marginal-likelihood term (scale_log_det.h); off
+  // (the default): the joint maximum over states and scales.
+  bool scale_log_det = false;
   Progress* progress = nullptr;
 };
 

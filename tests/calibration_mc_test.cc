@@ -44,6 +44,16 @@
 
 namespace fgs {
 namespace {
+// The calibrations here estimate scales by their marginal likelihood
+// (solver/scale_log_det.h, --marginal_scales): the joint maximum, the
+// default, is biased for speed sensors (see below).
+CalibratorOptions MarginalScales() {
+  CalibratorOptions o;
+  o.scale_log_det = true;
+  return o;
+}
+}  // namespace
+namespace {
 
 double Seconds(std::chrono::steady_clock::time_point start) {
   return std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
@@ -107,9 +117,10 @@ const CalibratedParameter* FindParameter(const CalibrationResult& r,
 // --gtest_also_run_disabled_tests). The joint maximum over the states and
 // a speed sensor's scale is biased toward a larger scale (a Neyman-Scott
 // effect: a larger scale shrinks the velocity fluctuations the wheel
-// resolves, and with them the motion prior's cost); the fix is the
-// marginal likelihood's log det of the states' information, an open item
-// of the solver-core issue.
+// resolves, and with them the motion prior's cost): over 40 seeds the
+// wheel scale's mean z was +2.5 and its bias's -2.3. With the marginal
+// likelihood's log det term (used here) they are -0.40 and +0.58, every
+// std z within 0.85..1.05; the bias's 0.58 is still above 3 / sqrt(40).
 TEST(CalibrationMonteCarlo, DISABLED_FarStartWithoutTruthIsUnbiasedAndHonest) {
   constexpr int kSeeds = 40;
   constexpr uint64_t kFirstSeed = 200;  // not 21, 22 (the shared cases)
@@ -139,7 +150,7 @@ TEST(CalibrationMonteCarlo, DISABLED_FarStartWithoutTruthIsUnbiasedAndHonest) {
     std::remove(dir.c_str());
     ASSERT_TRUE(s.ok()) << s.message();
     CalibrationResult result;
-    s = Calibrate(setup, {log}, CalibratorOptions(), &result);
+    s = Calibrate(setup, {log}, MarginalScales(), &result);
     EXPECT_TRUE(s.ok()) << s.message();
     if (!s.ok()) continue;
     EXPECT_TRUE(result.converged) << result.message;
@@ -270,7 +281,7 @@ const CtRuns& CtSpeedScaleRuns() {
     log.path = "ct_speed_scale_" + std::to_string(seed) + ".csv";
     log.rows = sim.rows;
     CalibrationResult result;
-    s = Calibrate(setup, {log}, CalibratorOptions(), &result);
+    s = Calibrate(setup, {log}, MarginalScales(), &result);
     if (!s.ok() || !result.converged || result.parameters.size() != 1 ||
         result.parameters[0].sensor != "wheel" ||
         !result.parameters[0].is_scale) {
@@ -310,15 +321,7 @@ const CtRuns& CtSpeedScaleRuns() {
 // of the mean). The bias follows q_speed (z +0.0 at q_speed 1e-4, +1.0 at
 // 0.05, +1.6 at 0.5), not the turn rate's noise: the joint maximum's pull of
 // the speed fluctuations' motion-prior cost (as in (a)), not the former bug.
-// DISABLED: fails today, and is kept to say so (run it with
-// --gtest_also_run_disabled_tests). The joint maximum over the states and
-// a speed sensor's scale is biased toward a larger scale (a Neyman-Scott
-// effect: a larger scale shrinks the velocity fluctuations the wheel
-// resolves, and with them the motion prior's cost); the fix is the
-// marginal likelihood's log det of the states' information, an open item
-// of the solver-core issue.
-TEST(CalibrationMonteCarlo,
-     DISABLED_CtSpeedScaleWithoutTruthIsUnbiasedAndHonest) {
+TEST(CalibrationMonteCarlo, CtSpeedScaleWithoutTruthIsUnbiasedAndHonest) {
   const CtRuns& runs = CtSpeedScaleRuns();
   for (const std::string& f : runs.failures) ADD_FAILURE() << f;
   ExpectStandardNormal("wheel.scale", runs.z,

@@ -208,6 +208,7 @@ void ExpectFinalWindowIsBatch(const Problem& p, const WindowRun& run,
                               double tol, const std::string& what) {
   SmootherOptions so;
   so.initial_guess = InitialGuess::kFilter;
+  so.scale_log_det = false;  // the window maximises the joint
   SmootherResult batch;
   const Status s = SmoothLog(p.setup, Sorted(p.rows), "log", so, &batch);
   ASSERT_TRUE(s.ok()) << s.message();
@@ -316,6 +317,7 @@ SmootherResult BatchUpTo(const Problem& p, double t) {
   }
   SmootherOptions so;
   so.initial_guess = InitialGuess::kFilter;
+  so.scale_log_det = false;  // the window maximises the joint
   so.max_iterations = 500;
   SmootherResult batch;
   const Status s = SmoothLog(p.setup, upto, "log", so, &batch);

@@ -515,6 +515,7 @@ TEST(WindowGating, IntegratedSensorsNextIntervalStartsAtTheGatedRow) {
   EXPECT_FALSE(run.verdicts[corrupted].passed);
   SmootherOptions so;
   so.initial_guess = InitialGuess::kFilter;
+  so.scale_log_det = false;  // the window maximises the joint
   SmootherResult batch;
   ASSERT_TRUE(SmoothLog(p.setup, p.rows, "log", so, &batch).ok());
   ASSERT_EQ(batch.gated.total(), 1);

@@ -38,6 +38,8 @@ std::string GroupName(const LeastSquares& problem, const ResidualBlock& r) {
     case ResidualKind::kStatePrior:
     case ResidualKind::kParameterPrior:
       return "priors";
+    case ResidualKind::kScaleLogDet:
+      return "scale log det";
   }
   return "other";
 }
@@ -74,7 +76,8 @@ double Leverage(const LeastSquares& problem, const Ordering& ordering,
   for (size_t a = 0; a < jac.size(); ++a) {
     for (size_t b = 0; b < jac.size(); ++b) {
       const int pa = pos[a], pb = pos[b];
-      const double* block = qr.CovarianceBlock(std::min(pa, pb), std::max(pa, pb));
+      const double* block =
+          qr.CovarianceBlock(std::min(pa, pb), std::max(pa, pb));
       if (block == nullptr) continue;
       const int sa = ordering.sizes()[std::min(pa, pb)];
       const int sb = ordering.sizes()[std::max(pa, pb)];
@@ -101,8 +104,8 @@ void Misfits(const LeastSquares& problem, FitReport* report) {
     if (prior == nullptr || prior->blocks().size() != 1) continue;
     const LinearFactor::Block& lb = prior->blocks()[0];
     const Eigen::MatrixXd info = lb.jacobian.transpose() * lb.jacobian;
-    const Eigen::MatrixXd cov = info.ldlt().solve(
-        Eigen::MatrixXd::Identity(info.rows(), info.cols()));
+    const Eigen::MatrixXd cov =
+        info.ldlt().solve(Eigen::MatrixXd::Identity(info.rows(), info.cols()));
     for (int c = 0; c < b.size; ++c) {
       double d = b.data[c] - lb.x0[c];
       if (b.IsAngle(c)) d = WrapAngle(d);
@@ -180,8 +183,8 @@ std::vector<std::string> FitReport::Warnings() const {
     if (!g.far) continue;
     warnings.push_back(
         g.name + " does not fit: chi2/dof " + Num(g.normalized()) +
-        " is far outside its 99.9 % range [" + Num(g.low) + ", " +
-        Num(g.high) + "] (" +
+        " is far outside its 99.9 % range [" + Num(g.low) + ", " + Num(g.high) +
+        "] (" +
         (g.normalized() > 1.0 ? "the data disagree with the model or its noise"
                               : "the noise is far larger than the data show") +
         ")");

@@ -1,0 +1,55 @@
+// The marginal likelihood of a sensor's scale.
+//
+// A scaled row's whitened residual is r = L (y - (1 + k) h(x) - b), so its
+// Jacobian in the states, J_x, is proportional to 1 + k, and the states'
+// information H_xx(k) grows as (1 + k)^2 in the rows' part. The joint
+// maximum over the states and k is then biased toward a larger k (a
+// Neyman-Scott effect: a larger scale shrinks the velocity fluctuations
+// the rows resolve, and with them the motion prior's cost; over 40
+// far_start logs the wheel scale came out 2.5 standard deviations high on
+// average). The states' marginal likelihood (Laplace) adds
+//
+//   (1/2) log det H_xx(k),   d/dk = (1/(1 + k)) sum_rows tr(J_x H_xx^-1 J_x^T)
+//                                 = L_s / (1 + k),
+//
+// L_s the rows' leverage on the states given the calibration (H_xx^-1 the
+// states' covariance conditional on the biases and scales:
+//   P_xx - P_xt P_tt^-1 P_tx
+// from the marginal blocks, t the constant bias and scale blocks). With L_s
+// held, the term is L_s log(1 + k), kept as the residual
+//
+//   r(k) = sqrt(2 (L_s log(1 + k) + C)),   C = 10 L_s,
+//
+// (r r' = L_s / (1 + k), the term's gradient), and L_s is re-evaluated at
+// each solution until it settles (solve_stages.h).
+
+#ifndef FGS_SOLVER_SCALE_LOG_DET_H_
+#define FGS_SOLVER_SCALE_LOG_DET_H_
+
+#include <vector>
+
+#include "problems/least_squares.h"
+#include "solver/core/block_qr.h"
+#include "solver/core/linearizer.h"
+
+namespace fgs {
+
+// The estimated scale blocks among `blocks`, and their L_s at the solution
+// the factorisation (with MarginalCovariances done) was made at.
+struct ScaleLeverage {
+  std::vector<int> scale_blocks;  // problem block indices
+  std::vector<double> leverage;   // L_s, same order
+};
+ScaleLeverage ComputeScaleLeverage(const LeastSquares& problem,
+                                   const Ordering& ordering, const BlockQr& qr);
+
+// Adds the term of each scale (kScaleLogDet residuals, one per block), or
+// sets the leverage of those already added; activates them.
+void SetScaleLogDets(const ScaleLeverage& leverage, LeastSquares* problem);
+
+// Deactivates them (the fit report and the reported cost leave them out).
+void DeactivateScaleLogDets(LeastSquares* problem);
+
+}  // namespace fgs
+
+#endif  // FGS_SOLVER_SCALE_LOG_DET_H_
