@@ -53,7 +53,7 @@ TEST(FgsSmoothFaults, UnconvergedSolveFailsOnOneLineAndWritesNothing) {
   const testing::RunResult r = RunProgram(
       "fgs_smooth",
       Flags(Data("turn", "setup.yaml"), Data("turn", "log.csv"), out) +
-          " --max_iterations=1");
+          " --max_iterations=1 --quiet");
   EXPECT_NE(r.exit_code, 0);
   EXPECT_EQ(Lines(r.err), 1) << r.err;
   EXPECT_NE(r.err.find("did not converge in 1 iterations"), std::string::npos)
@@ -66,7 +66,7 @@ TEST(FgsSmoothFaults, UnconvergedSolveFailsOnOneLineAndWritesNothing) {
   const testing::RunResult again = RunProgram(
       "fgs_smooth",
       Flags(Data("turn", "setup.yaml"), Data("turn", "log.csv"), out) +
-          " --max_iterations=1");
+          " --max_iterations=1 --quiet");
   EXPECT_NE(again.exit_code, 0);
   EXPECT_EQ(ReadText(out), "earlier\n");
 }
@@ -77,7 +77,7 @@ TEST(FgsSmoothFaults, AllowUnconvergedWritesTheResultWithAWarning) {
   const testing::RunResult r = RunProgram(
       "fgs_smooth",
       Flags(Data("turn", "setup.yaml"), Data("turn", "log.csv"), out) +
-          " --max_iterations=1 --allow_unconverged");
+          " --max_iterations=1 --allow_unconverged --quiet");
   EXPECT_EQ(r.exit_code, 0) << r.err;
   // The first line is the warning that it did not converge; the fit report
   // (solver/core/fit_report.h) may add a warning for a group an unconverged
