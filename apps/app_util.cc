@@ -142,11 +142,10 @@ void Warn(const std::string& message) {
 Progress* ProgramProgress(bool quiet) {
   static Progress* progress = nullptr;
   if (progress == nullptr) {
-    progress = quiet ? new Progress()
-                     : new Progress([](const std::string& line) {
-                         std::cerr << program_name << ": " << line
-                                   << std::endl;
-                       });
+    progress =
+        quiet ? new Progress() : new Progress([](const std::string& line) {
+          std::cerr << program_name << ": " << line << std::endl;
+        });
   }
   return progress;
 }

@@ -163,13 +163,11 @@ Status LeastSquares::Fault(int residual, const std::string& what) const {
     case ResidualKind::kStatePrior:
       return Status::AtLine(file, 0, what + " (the prior of the first state)");
     case ResidualKind::kParameterPrior:
-      return Status::AtLine(file, 0,
-                            what + " (the prior of a parameter of " +
-                                sensor() + ")");
+      return Status::AtLine(
+          file, 0, what + " (the prior of a parameter of " + sensor() + ")");
     case ResidualKind::kRandomWalk:
-      return Status::AtLine(file, 0,
-                            what + " (the bias random walk of " + sensor() +
-                                ")");
+      return Status::AtLine(
+          file, 0, what + " (the bias random walk of " + sensor() + ")");
   }
   return Status::AtLine(file, 0, what);
 }

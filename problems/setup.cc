@@ -354,9 +354,9 @@ Status ParseRoot(const Reader& rd, const YAML::Node& root, Setup* setup) {
   if (!motion) return rd.Error(root, "missing key 'motion'");
   FGS_RETURN_IF_ERROR(rd.Map(motion, "motion"));
   const std::vector<std::string>& keys = setup->motion->noise_names;
-  FGS_RETURN_IF_ERROR(rd.KnownKeys(
-      motion, "motion (" + state_name + ")",
-      std::set<std::string>(keys.begin(), keys.end())));
+  FGS_RETURN_IF_ERROR(
+      rd.KnownKeys(motion, "motion (" + state_name + ")",
+                   std::set<std::string>(keys.begin(), keys.end())));
   setup->motion_noise.assign(keys.size(), 0.0);
   for (size_t i = 0; i < keys.size(); ++i) {
     if (!motion[keys[i]]) {

@@ -35,8 +35,8 @@ struct Truth {
 void Step(const Setup& setup, double h, Gaussian* g, Truth* s) {
   const MotionModelInfo& motion = *setup.motion;
   const double speed_a = motion.speed(s->x.data());
-  motion.simulate_step(setup.motion_noise.data(), h,
-                       [g]() { return g->Next(); }, s->x.data());
+  motion.simulate_step(
+      setup.motion_noise.data(), h, [g]() { return g->Next(); }, s->x.data());
   s->distance += 0.5 * h * (speed_a + motion.speed(s->x.data()));
 }
 

@@ -4,7 +4,6 @@
 #include <memory>
 
 #include "ceres/cost_function.h"
-
 #include "factors/angles.h"
 #include "factors/motion_prediction.h"
 

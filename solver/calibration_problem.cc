@@ -25,8 +25,7 @@ std::vector<SharedBlock> FindSharedBlocks(const Setup& setup) {
 }
 
 JointProblem::JointProblem(const Setup& setup)
-    : shared_(setup),
-      gated_(static_cast<int>(setup.sensors.size())) {}
+    : shared_(setup), gated_(static_cast<int>(setup.sensors.size())) {}
 
 int JointProblem::Block(const SharedBlock& b) const {
   return b.is_scale ? shared_.scale_block[b.sensor]

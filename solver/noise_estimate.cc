@@ -95,7 +95,8 @@ Status EstimateNoise(const Setup& setup,
                              "' is not positive definite");
       }
       Eigen::VectorXd r;
-      const Eigen::MatrixXd jsj = Leverage(problem, ordering, qr, e.residual, &r);
+      const Eigen::MatrixXd jsj =
+          Leverage(problem, ordering, qr, e.residual, &r);
       if (r.size() != m) {
         return problem.Fault(e.residual,
                              "calibration: the residual is not finite at the "

@@ -389,7 +389,8 @@ Eigen::VectorXd BlockQr::TransposeTimes(
       const int b = group_blocks_[g.blocks_at + k];
       for (int e = 0; e < sizes_[b]; ++e, ++c) {
         double sum = 0.0;
-        for (int i = 0; i < m; ++i) sum += d[static_cast<size_t>(c) * m + i] * w[i];
+        for (int i = 0; i < m; ++i)
+          sum += d[static_cast<size_t>(c) * m + i] * w[i];
         out[offsets_[b] + e] += sum;
       }
     }

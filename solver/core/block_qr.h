@@ -110,7 +110,7 @@ class BlockQr {
     int rows = 0;
     int width = 0;
     int num_blocks = 0;
-    int next = -1;         // the next pending group of the same first block
+    int next = -1;  // the next pending group of the same first block
     int tag = -1;
     size_t blocks_at = 0;  // in group_blocks_
     size_t data_at = 0;    // in data_

@@ -35,11 +35,11 @@ constexpr double kFarFactor = 3.0;
 constexpr double kMisfitSigmas = 5.0;
 
 struct FitGroup {
-  std::string name;     // a sensor's name, "motion", "priors"
-  int residuals = 0;    // m
-  double chi2 = 0.0;    // without robust losses
+  std::string name;       // a sensor's name, "motion", "priors"
+  int residuals = 0;      // m
+  double chi2 = 0.0;      // without robust losses
   double leverage = 0.0;  // p
-  bool robust = false;  // some rows have a robust loss: not judged
+  bool robust = false;    // some rows have a robust loss: not judged
   double dof() const { return residuals - leverage; }
   double normalized() const { return dof() > 0.0 ? chi2 / dof() : 0.0; }
   double low = 0.0, high = 0.0;  // the 99.9 % range of normalized()

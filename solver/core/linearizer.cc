@@ -32,8 +32,7 @@ EvaluationFault EvaluateCost(const LeastSquares& problem, double* cost) {
     if (!problem.Evaluate(i, r.data(), nullptr)) {
       return {i, "the residual is not finite"};
     }
-    const double c =
-        RobustCost(res.loss, static_cast<int>(r.size()), r.data());
+    const double c = RobustCost(res.loss, static_cast<int>(r.size()), r.data());
     if (!std::isfinite(c)) return {i, "the cost is not finite"};
     *cost += c;
   }
