@@ -8,6 +8,28 @@
 namespace fgs {
 namespace {
 
+// A value no sensor of the type can report (docs/formats.md, "Plausible
+// values"), or "": an angle beyond kMaxTurns turns, a range below zero, any
+// value beyond kMaxMagnitude (1e9 of the log's units: far beyond any drive,
+// and where double-precision residuals stop resolving the noise).
+constexpr double kMaxTurns = 4.0;
+constexpr double kMaxMagnitude = 1e9;
+std::string Implausible(const SensorTypeInfo& type, int i, double y) {
+  if (type.is_angle[i] && std::abs(y) > kMaxTurns * 2.0 * M_PI) {
+    return "is an angle beyond 4 turns (radians are expected)";
+  }
+  const std::string name = type.name;
+  if ((name == "range" || (name == "range_bearing" && i == 0)) && y < 0.0) {
+    return "is a negative range";
+  }
+  if (std::abs(y) > kMaxMagnitude) return "is beyond 1e9 in magnitude";
+  return "";
+}
+
+}  // namespace
+
+namespace {
+
 // Times beyond this (3000 years) are a unit mistake (ms, ns), and their
 // differences would overflow the motion noise q dt^3.
 constexpr double kMaxAbsTime = 1e11;
@@ -68,6 +90,13 @@ bool LogReader::Next(Measurement* m) {
       if (!ParseFiniteDouble(f[2 + i], &m->y[i])) {
         status_ = lines_.Error("value y" + std::to_string(i + 1) + " '" +
                                f[2 + i] + "' is not a finite number");
+        return false;
+      }
+      const std::string why = Implausible(*s.type, i, m->y[i]);
+      if (!why.empty()) {
+        status_ = lines_.Error("value y" + std::to_string(i + 1) + " '" +
+                               f[2 + i] + "' of sensor '" + s.name + "' (" +
+                               s.type->name + ") " + why);
         return false;
       }
     }
