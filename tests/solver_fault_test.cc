@@ -107,9 +107,9 @@ TEST(FgsSmoothFaults, AllowUnconvergedWritesTheResultWithAWarning) {
   EXPECT_EQ(lower.find("inf"), std::string::npos);
 }
 
-// A value of 1e308 is a finite number, but its whitened residual squared
-// overflows: the cost is infinite. The row is named by its line.
-TEST(FgsSmoothFaults, InfiniteCostNamesTheRowAndWritesNothing) {
+// A value of 1e308 is a finite number, but no sensor reports it: the log
+// reader rejects it, naming the row by its line.
+TEST(FgsSmoothFaults, ImpossibleValueNamesTheRowAndWritesNothing) {
   const std::string dir = testing::MakeTempDir();
   const std::string log = dir + "/log.csv";
   std::string text = ReadText(Data("gnss", "log.csv"));
@@ -126,7 +126,9 @@ TEST(FgsSmoothFaults, InfiniteCostNamesTheRowAndWritesNothing) {
     EXPECT_NE(r.exit_code, 0) << extra;
     EXPECT_EQ(Lines(r.err), 1) << r.err;
     EXPECT_NE(r.err.find(log + ":31: "), std::string::npos) << r.err;
-    EXPECT_NE(r.err.find("not finite"), std::string::npos) << r.err;
+    // Rejected as it is read (problems/log.cc, plausible values); a cost
+    // that becomes infinite in the solve is SmoothLogFaults's below.
+    EXPECT_NE(r.err.find("beyond 1e9"), std::string::npos) << r.err;
     EXPECT_NE(r.err.find("'gnss'"), std::string::npos) << r.err;
     EXPECT_FALSE(FileExists(out));
   }
