@@ -1,5 +1,5 @@
 // Bad input, end to end. Each case runs one of the programs on one faulty
-// file or flag and checks the contract of ../shared/DESIGN.md:
+// file or flag and checks the contract of the project's DESIGN.md:
 //   - a non-zero exit (and no crash: no signal);
 //   - exactly one line on stderr, naming the file and, where a line applies,
 //     the line ("path:LINE: ..."; "path: ..." for a fault of the whole

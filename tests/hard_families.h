@@ -1,5 +1,5 @@
 // An independent simulator of the three "hard" families of
-// ../shared/checks/hard (see its README.md), for tests that want more cases
+// tests/data/hard (see its README.md), for tests that want more cases
 // than the shared ones.  It uses only the standard library and Eigen and none
 // of fgs's own code, so a bug in fgs's models or simulator is not copied here.
 // A case is a pure function of its seed (std::mt19937_64).
