@@ -27,28 +27,6 @@ const std::map<std::string, std::pair<int, int>>& FigureInches() {
   return *sizes;
 }
 
-struct Command {
-  int exit_code = -1;
-  std::string out, err;
-};
-
-// Runs a shell command line, stdout and stderr collected.
-Command Shell(const std::string& command) {
-  const std::string dir = MakeTempDir();
-  const std::string out = dir + "/stdout", err = dir + "/stderr";
-  const int status =
-      std::system((command + " >" + out + " 2>" + err + " </dev/null").c_str());
-  Command r;
-  r.exit_code =
-      WIFEXITED(status) ? WEXITSTATUS(status) : 128 + WTERMSIG(status);
-  r.out = ReadText(out);
-  r.err = ReadText(err);
-  std::remove(out.c_str());
-  std::remove(err.c_str());
-  std::remove(dir.c_str());
-  return r;
-}
-
 std::string PlotTool() {
   return "/usr/bin/python3 " + SourceDir() + "/tools/plot_fgs.py";
 }
@@ -176,9 +154,9 @@ TEST_P(PlotScenario, WritesEveryPlot) {
                              "/log.csv --truth=" + data +
                              "/truth.csv --dpi=50 ";
   const std::string plots = dir + "/plots";
-  const Command plot =
-      Shell(PlotTool() + common + "--estimates=" + dir +
-            "/est.csv --biases=" + dir + "/biases.csv --out_dir=" + plots);
+  const RunResult plot =
+      RunShell(PlotTool() + common + "--estimates=" + dir +
+               "/est.csv --biases=" + dir + "/biases.csv --out_dir=" + plots);
   ASSERT_EQ(plot.exit_code, 0) << plot.err;
   for (const char* png : {"trajectory", "errors", "nees", "residuals"}) {
     ExpectPng(plots, png, dpi);
@@ -192,9 +170,9 @@ TEST_P(PlotScenario, WritesEveryPlot) {
   EXPECT_FALSE(FileExists(plots + "/window.png"));  // no --lagged
 
   const std::string wplots = dir + "/window_plots";
-  const Command wplot = Shell(PlotTool() + common + "--estimates=" + dir +
-                              "/filtered.csv --lagged=" + dir +
-                              "/lagged.csv --out_dir=" + wplots);
+  const RunResult wplot = RunShell(PlotTool() + common + "--estimates=" + dir +
+                                   "/filtered.csv --lagged=" + dir +
+                                   "/lagged.csv --out_dir=" + wplots);
   ASSERT_EQ(wplot.exit_code, 0) << wplot.err;
   ExpectPng(wplots, "window", dpi);
   ExpectPng(wplots, "trajectory", dpi);
@@ -231,9 +209,9 @@ TEST(PlotTool, PositionsOnlyTruthWithoutSetup) {
     pos = end + 1;
   }
   WriteText(dir + "/truth12.csv", truth);
-  const Command plot =
-      Shell(PlotTool() + " --estimates=" + dir + "/est.csv --truth=" + dir +
-            "/truth12.csv --dpi=40 --out_dir=" + dir + "/plots");
+  const RunResult plot =
+      RunShell(PlotTool() + " --estimates=" + dir + "/est.csv --truth=" + dir +
+               "/truth12.csv --dpi=40 --out_dir=" + dir + "/plots");
   ASSERT_EQ(plot.exit_code, 0) << plot.err;
   for (const char* png : {"trajectory", "errors", "nees"}) {
     ExpectPng(dir + "/plots", png, 40);
@@ -248,8 +226,8 @@ TEST(PlotTool, PositionsOnlyTruthWithoutSetup) {
 TEST(PlotTool, BadInputIsOneLineError) {
   const std::string dir = MakeTempDir();
   WriteText(dir + "/est.csv", "t,x1,x2,x3,x4\n0,0,0,1,1\n1,1,abc,1,1\n");
-  const Command plot = Shell(PlotTool() + " --estimates=" + dir +
-                             "/est.csv --out_dir=" + dir + "/plots");
+  const RunResult plot = RunShell(PlotTool() + " --estimates=" + dir +
+                                  "/est.csv --out_dir=" + dir + "/plots");
   EXPECT_EQ(plot.exit_code, 1);
   EXPECT_NE(plot.err.find("est.csv:3:"), std::string::npos) << plot.err;
   EXPECT_EQ(plot.err.find('\n'), plot.err.size() - 1) << plot.err;
@@ -260,7 +238,7 @@ TEST(PlotTool, BadInputIsOneLineError) {
 // The chi-square quantile without scipy (Wilson-Hilferty, refined) against
 // known values.
 TEST(PlotTool, ChiSquareQuantileWithoutScipy) {
-  const Command r = Shell(
+  const RunResult r = RunShell(
       "/usr/bin/python3 -B -c \"import sys; sys.path.insert(0, '" +
       SourceDir() +
       "/tools'); import plot_fgs as p; "
@@ -306,7 +284,7 @@ TEST(FgsEvaluate, PlotFailureIsOneLineError) {
 
   // A plot tool that fails.
   const std::string tools = dir + "/tools";
-  ASSERT_EQ(Shell("mkdir " + tools).exit_code, 0);
+  ASSERT_EQ(RunShell("mkdir " + tools).exit_code, 0);
   WriteText(tools + "/plot_fgs.py",
             "import sys\nprint('something first', file=sys.stderr)\n"
             "print('plot_fgs.py: error: it broke', file=sys.stderr)\n"
@@ -322,7 +300,7 @@ TEST(FgsEvaluate, PlotFailureIsOneLineError) {
 
   // No plot tool where FGS_TOOLS_DIR says: found out before evaluating.
   const std::string empty = dir + "/empty";
-  ASSERT_EQ(Shell("mkdir " + empty).exit_code, 0);
+  ASSERT_EQ(RunShell("mkdir " + empty).exit_code, 0);
   setenv("FGS_TOOLS_DIR", empty.c_str(), 1);
   ev = RunProgram("fgs_evaluate", args);
   unsetenv("FGS_TOOLS_DIR");

@@ -44,11 +44,10 @@ bool FileExists(const std::string& path) {
   return stat(path.c_str(), &st) == 0;
 }
 
-RunResult RunProgram(const std::string& program, const std::string& args) {
+RunResult RunShell(const std::string& command) {
   const std::string dir = MakeTempDir();
   const std::string out = dir + "/stdout", err = dir + "/stderr";
-  const std::string cmd = BinaryDir() + "/" + program + " " + args + " >" +
-                          out + " 2>" + err + " </dev/null";
+  const std::string cmd = command + " >" + out + " 2>" + err + " </dev/null";
   RunResult r;
   const int status = std::system(cmd.c_str());
   r.exit_code =
@@ -59,6 +58,10 @@ RunResult RunProgram(const std::string& program, const std::string& args) {
   std::remove(err.c_str());
   std::remove(dir.c_str());
   return r;
+}
+
+RunResult RunProgram(const std::string& program, const std::string& args) {
+  return RunShell(BinaryDir() + "/" + program + " " + args);
 }
 
 void ExpectNear(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, double tol,

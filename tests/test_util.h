@@ -32,6 +32,8 @@ struct RunResult {
 // Runs one of the project's programs (by name, from the build tree) with
 // arguments given as one shell-quoted string.
 RunResult RunProgram(const std::string& program, const std::string& args);
+// Runs a shell command line (stdin from /dev/null).
+RunResult RunShell(const std::string& command);
 
 // |a - b| <= tol max(1, |b|), entry by entry (same sizes); `what` names the
 // comparison in failures.
