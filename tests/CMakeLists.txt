@@ -6,7 +6,8 @@ add_library(fgs_test_util STATIC test_util.cc test_problems.cc kalman_rts.cc)
 target_link_libraries(fgs_test_util PUBLIC fgs_solver GTest::gtest)
 target_compile_definitions(fgs_test_util PUBLIC
   FGS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
-  FGS_BINARY_DIR="${PROJECT_BINARY_DIR}")
+  FGS_BINARY_DIR="${PROJECT_BINARY_DIR}"
+  $<$<BOOL:${FGS_SANITIZE}>:FGS_SANITIZED>)
 
 # The independent simulator of the hard families (standard library and Eigen
 # only), for tests that link it, and a program that writes a case to a folder.
