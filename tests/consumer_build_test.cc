@@ -14,7 +14,8 @@ namespace {
 
 // Configures and builds the consumer in DIR/build with CMAKE_ARGS, runs it
 // on data/radar and checks what it prints.
-void BuildAndRunConsumer(const std::string& dir, const std::string& cmake_args) {
+void BuildAndRunConsumer(const std::string& dir,
+                         const std::string& cmake_args) {
   const std::string src = SourceDir() + "/examples/consumer";
   const RunResult configure =
       RunShell("cmake -S " + src + " -B " + dir + "/build " + cmake_args +

@@ -101,5 +101,51 @@ TEST(PlazaPipeline, CalibrationLowersThePositionError) {
   if (!HasFailure()) std::system(("rm -rf " + dir).c_str());
 }
 
+// docs/plaza2.md quotes the pipeline's generated tables (results.md,
+// calibration.md) between its markers: the full pipeline on the bundled
+// plaza2 must print them as quoted, the words exactly and the numbers to
+// 1e-3, so the docs cannot go stale.
+std::string Quoted(const std::string& doc, const std::string& name) {
+  const std::string begin = "<!-- plaza_pipeline " + name + ": begin -->\n";
+  const std::string end = "<!-- plaza_pipeline " + name + ": end -->";
+  const std::size_t i = doc.find(begin), j = doc.find(end);
+  if (i == std::string::npos || j == std::string::npos || j < i) return "";
+  return doc.substr(i + begin.size(), j - i - begin.size());
+}
+
+TEST(PlazaPipeline, DocsQuoteTheTablesTheFullPipelineWrites) {
+#ifdef FGS_SANITIZED
+  GTEST_SKIP() << "an -O1 build may take other iteration counts";
+#endif
+  const std::string work = testing::MakeTempDir();
+  const testing::RunResult run =
+      testing::RunShell(testing::SourceDir() + "/tools/plaza_pipeline.sh " +
+                        testing::SourceDir() + "/data/plaza2 " + work + " " +
+                        testing::BinaryDir());
+  ASSERT_EQ(run.exit_code, 0) << run.out << run.err;
+  const std::string doc =
+      testing::ReadText(testing::SourceDir() + "/docs/plaza2.md");
+  for (const std::string name : {"results", "calibration"}) {
+    SCOPED_TRACE(name +
+                 " (refresh: FGS_PIPELINE_DOCS=docs/plaza2.md "
+                 "tools/plaza_pipeline.sh)");
+    std::istringstream quoted(Quoted(doc, name));
+    std::istringstream made(testing::ReadText(work + "/" + name + ".md"));
+    std::string q, m;
+    int lines = 0;
+    while (std::getline(made, m)) {
+      ++lines;
+      ASSERT_TRUE(static_cast<bool>(std::getline(quoted, q)))
+          << "docs/plaza2.md lacks the line: " << m;
+      EXPECT_TRUE(testing::SameWordsAndNumbers(q, m, 1e-3))
+          << "docs/plaza2.md: " << q << "\npipeline: " << m;
+    }
+    EXPECT_FALSE(static_cast<bool>(std::getline(quoted, q)))
+        << "docs/plaza2.md has a line the pipeline no longer writes: " << q;
+    EXPECT_GE(lines, 4);
+  }
+  if (!HasFailure()) testing::RunShell("rm -rf " + work);
+}
+
 }  // namespace
 }  // namespace fgs

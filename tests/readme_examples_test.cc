@@ -12,9 +12,7 @@
 // stale), except on latency lines, which are timings, and a "..." line ends
 // the comparison for that command.
 
-#include <cmath>
 #include <cstdlib>
-#include <regex>
 #include <sstream>
 #include <string>
 #include <vector>
@@ -26,8 +24,8 @@ namespace fgs::testing {
 namespace {
 
 struct Command {
-  int line = 0;         // README line of its "$ "
-  std::string text;     // the command, continuation lines joined
+  int line = 0;                       // README line of its "$ "
+  std::string text;                   // the command, continuation lines joined
   std::vector<std::string> expected;  // its output as the README shows it
 };
 
@@ -68,32 +66,11 @@ std::vector<std::string> Lines(const std::string& text) {
   return lines;
 }
 
-// The words of a line must agree exactly and its numbers to 1e-3.
+// The words of a line must agree exactly and its numbers to 1e-3; on a
+// latency line only the words (timings).
 bool SameLine(const std::string& expected, const std::string& actual) {
-  static const std::regex number(
-      R"([-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?)");
   const bool timing = expected.find("latency") != std::string::npos;
-  auto split = [&](const std::string& s, std::vector<double>* values) {
-    values->clear();
-    std::string words;
-    std::size_t last = 0;
-    for (auto it = std::sregex_iterator(s.begin(), s.end(), number);
-         it != std::sregex_iterator(); ++it) {
-      words += s.substr(last, it->position() - last) + "#";
-      values->push_back(std::strtod(it->str().c_str(), nullptr));
-      last = it->position() + it->length();
-    }
-    return words + s.substr(last);
-  };
-  std::vector<double> a, b;
-  if (split(expected, &a) != split(actual, &b)) return false;
-  if (timing) return true;
-  for (std::size_t i = 0; i < a.size(); ++i) {
-    if (std::abs(a[i] - b[i]) > 1e-3 * std::max(std::abs(a[i]), 1e-6)) {
-      return false;
-    }
-  }
-  return true;
+  return SameWordsAndNumbers(expected, actual, timing ? -1.0 : 1e-3);
 }
 
 TEST(ReadmeExamples, ThereAreExamplesToRun) {

@@ -7,8 +7,12 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <fstream>
+#include <regex>
 #include <sstream>
+#include <string>
+#include <vector>
 
 #include "gtest/gtest.h"
 
@@ -62,6 +66,32 @@ RunResult RunShell(const std::string& command) {
 
 RunResult RunProgram(const std::string& program, const std::string& args) {
   return RunShell(BinaryDir() + "/" + program + " " + args);
+}
+
+bool SameWordsAndNumbers(const std::string& expected, const std::string& actual,
+                         double rel_tol) {
+  static const std::regex number(R"([-+]?(\d+\.?\d*|\.\d+)([eE][-+]?\d+)?)");
+  auto split = [&](const std::string& s, std::vector<double>* values) {
+    values->clear();
+    std::string words;
+    std::size_t last = 0;
+    for (auto it = std::sregex_iterator(s.begin(), s.end(), number);
+         it != std::sregex_iterator(); ++it) {
+      words += s.substr(last, it->position() - last) + "#";
+      values->push_back(std::strtod(it->str().c_str(), nullptr));
+      last = it->position() + it->length();
+    }
+    return words + s.substr(last);
+  };
+  std::vector<double> a, b;
+  if (split(expected, &a) != split(actual, &b)) return false;
+  if (rel_tol < 0) return true;
+  for (std::size_t i = 0; i < a.size(); ++i) {
+    if (std::abs(a[i] - b[i]) > rel_tol * std::max(std::abs(a[i]), 1e-6)) {
+      return false;
+    }
+  }
+  return true;
 }
 
 void ExpectNear(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, double tol,

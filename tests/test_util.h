@@ -35,6 +35,12 @@ RunResult RunProgram(const std::string& program, const std::string& args);
 // Runs a shell command line (stdin from /dev/null).
 RunResult RunShell(const std::string& command);
 
+// True if the two lines have the same words, and their numbers agree to
+// rel_tol relative (a negative rel_tol: any numbers). For outputs that a
+// document quotes.
+bool SameWordsAndNumbers(const std::string& expected, const std::string& actual,
+                         double rel_tol);
+
 // |a - b| <= tol max(1, |b|), entry by entry (same sizes); `what` names the
 // comparison in failures.
 void ExpectNear(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b, double tol,

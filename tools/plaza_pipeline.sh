@@ -21,7 +21,14 @@
 #              printed)
 #   BUILD_DIR  the build tree with the programs (default build)
 # FGS_PIPELINE_QUICK=1 runs only the uncalibrated and the calibrated smoothing
-# (the ctest). Prints a table, and one line `rmse NAME METRES` per run.
+# (the ctest). Prints a table, and one line `rmse NAME METRES` per run,
+# writes the results table as markdown to WORK_DIR/results.md, and
+# writes what the calibration found to WORK_DIR/calibration.md.
+# FGS_PIPELINE_DOCS=docs/plaza2.md also puts each table into that file,
+# between its lines `<!-- plaza_pipeline NAME: begin -->` and
+# `<!-- plaza_pipeline NAME: end -->`, NAME results or calibration
+# (docs/plaza2.md quotes the generated tables; tests/plaza_pipeline_test.cc
+# checks that the quotes are current).
 set -eu
 
 ROOT=$(cd "$(dirname "$0")/.." && pwd)
@@ -48,6 +55,16 @@ smooth() {  # NAME SETUP
     --allow_unconverged >"$WORK/smooth_$1.txt" 2>&1
   echo "$1 $(rmse "$1") $(converged "$WORK/smooth_$1.txt")" \
     >>"$WORK/results.txt"
+}
+
+describe() {  # NAME -> the table's first column
+  case $1 in
+    uncalibrated) echo 'fgs_smooth, uncalibrated (`setup_nominal.yaml`)' ;;
+    calibrated) echo 'fgs_smooth with the fgs_calibrate calibration (`calibrated.yaml`)' ;;
+    calibrated_no_wheel_scale) echo 'the same, calibration without the wheel scale' ;;
+    joint) echo 'fgs_smooth, biases and scales estimated jointly (`setup.yaml`)' ;;
+    *) echo "$1" ;;
+  esac
 }
 
 calibrate() {  # NAME SETUP
@@ -91,3 +108,51 @@ done <"$WORK/results.txt"
 echo
 echo "rmse dead_reckoning $DR"
 while read -r name value state; do echo "rmse $name $value"; done <"$WORK/results.txt"
+
+# The markdown table: one row per run, from the programs' own outputs.
+{
+  echo '| run | position RMSE (m) | heading RMSE (rad) | NEES (3 dof) | solver |'
+  echo '|---|---|---|---|---|'
+  printf '| dead reckoning, raw odometry | %.2f | | | |\n' "$DR"
+  while read -r name value state; do
+    heading=$(sed -n 's/^heading_rmse //p' "$WORK/evaluate_$name.txt")
+    nees=$(sed -n 's/^nees \([^ ]*\).*/\1/p' "$WORK/evaluate_$name.txt")
+    iterations=$(sed -n 's/^smoothed .* in \([0-9]*\) iterations.*/\1/p' \
+      "$WORK/smooth_$name.txt")
+    printf '| %s | %.2f | %.3f | %.2f | %s, %s iterations |\n' \
+      "$(describe "$name")" "$value" "$heading" "$nees" "$state" "$iterations"
+  done <"$WORK/results.txt"
+} >"$WORK/results.md"
+
+# The calibration found, from fgs_calibrate's own lines
+# "sensor 'NAME' bias|scale: VALUE +- STD (prior std PRIOR)".
+{
+  echo '| parameter | fgs_calibrate with the truth | prior std | from its prior |'
+  echo '|---|---|---|---|'
+  sed -n "s/^  sensor '\([^']*\)' \([a-z]*\): \(.*\) +- \([^ ]*\) (prior std \([^)]*\))$/\1 \2 \3 \4 \5/p" \
+    "$WORK/calibrate_calibrated.txt" |
+    while read -r sensor kind value std prior; do
+      printf '| `%s` %s | %s +- %s | %s | %.1f prior std |\n' "$sensor" "$kind" \
+        "$value" "$std" "$prior" "$(echo "$value $prior" |
+          awk '{ v = $1 / $2; print v < 0 ? -v : v }')"
+    done
+} >"$WORK/calibration.md"
+echo "results tables: $WORK/results.md, $WORK/calibration.md"
+
+quote() {  # NAME FILE: FILE between the docs' NAME markers
+  begin="<!-- plaza_pipeline $1: begin -->"
+  end="<!-- plaza_pipeline $1: end -->"
+  grep -qx "$begin" "$FGS_PIPELINE_DOCS" && grep -qx "$end" "$FGS_PIPELINE_DOCS" ||
+    { echo "plaza_pipeline: $FGS_PIPELINE_DOCS has no '$begin' and '$end' lines" >&2; exit 1; }
+  tmp=$(mktemp "$FGS_PIPELINE_DOCS.XXXXXX")
+  awk -v begin="$begin" -v end="$end" -v table="$2" '
+    $0 == begin { print; while ((getline line < table) > 0) print line; skip = 1; next }
+    $0 == end { skip = 0 }
+    !skip { print }' "$FGS_PIPELINE_DOCS" >"$tmp"
+  mv "$tmp" "$FGS_PIPELINE_DOCS"
+}
+if [ -n "${FGS_PIPELINE_DOCS:-}" ]; then
+  quote results "$WORK/results.md"
+  quote calibration "$WORK/calibration.md"
+  echo "updated the tables in $FGS_PIPELINE_DOCS"
+fi
