@@ -19,15 +19,20 @@ DEFINE_double(duration, 0.0,
 DEFINE_uint64(seed, 1, "random seed");
 DEFINE_string(log, "", "output: the measurement log (CSV)");
 DEFINE_string(truth, "", "output: the true state at every state time (CSV)");
+DEFINE_string(truth_biases, "",
+              "optional output: the true biases and scales, in fgs_smooth's "
+              "--biases_out format without covariance columns (a random-walk "
+              "bias at every row time of its sensor, its true path)");
 
 int main(int argc, char** argv) {
   fgs::InitProgram(
       "Simulates a setup: draws the initial state from the prior, the "
       "trajectory from the motion model's process noise, and every sensor's "
-      "rows with its noise, bias and scale (a bias or scale `value` in the "
-      "setup is the true one; without it, it is drawn from its prior).\n"
+      "rows with its noise, bias and scale. A bias's or scale's true value "
+      "is its `true_value` if the setup gives one (the estimators ignore "
+      "it), else a held `value`, else a draw from its prior, else 0.\n"
       "usage: fgs_simulate --setup=setup.yaml --duration=60 --seed=1 "
-      "--log=log.csv --truth=truth.csv",
+      "--log=log.csv --truth=truth.csv [--truth_biases=biases.csv]",
       &argc, &argv);
   using fgs::Fail;
   fgs::Status s = fgs::NoPositionalArguments(argc, argv);
@@ -36,7 +41,9 @@ int main(int argc, char** argv) {
         {{"setup", FLAGS_setup}, {"log", FLAGS_log}, {"truth", FLAGS_truth}});
   if (s.ok())
     s = fgs::CheckOutputs({{"setup", FLAGS_setup}},
-                          {{"log", FLAGS_log}, {"truth", FLAGS_truth}});
+                          {{"log", FLAGS_log},
+                           {"truth", FLAGS_truth},
+                           {"truth_biases", FLAGS_truth_biases}});
   if (!s.ok()) return Fail(s);
   // The truth is integrated in steps of 5 ms: 1e6 s is 2e8 steps, about a
   // minute; 1e7 s would take ten.
@@ -75,6 +82,12 @@ int main(int argc, char** argv) {
     truth += "\n";
   }
   if (s = fgs::WriteFileAtomically(FLAGS_truth, truth); !s.ok()) return Fail(s);
+  if (!FLAGS_truth_biases.empty()) {
+    if (s = fgs::WriteParameterEstimates(FLAGS_truth_biases,
+                                         sim.true_parameters);
+        !s.ok())
+      return Fail(s);
+  }
   std::cout << "simulated " << sim.rows.size() << " rows and " << sim.t.size()
             << " states over " << FLAGS_duration << " s\n";
   for (const auto& [name, b] : sim.biases) {

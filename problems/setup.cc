@@ -13,6 +13,7 @@
 
 #include "factors/whitening.h"
 #include "problems/csv.h"
+#include "problems/output_file.h"
 #include "yaml-cpp/depthguard.h"
 #include "yaml-cpp/yaml.h"
 
@@ -194,9 +195,10 @@ Status ParseParameter(const Reader& rd, const YAML::Node& node,
   FGS_RETURN_IF_ERROR(rd.Map(node, what));
   FGS_RETURN_IF_ERROR(rd.KnownKeys(
       node, what,
-      allow_walk
-          ? std::set<std::string>{"model", "value", "cov", "prior_std", "q"}
-          : std::set<std::string>{"model", "value", "cov", "prior_std"}));
+      allow_walk ? std::set<std::string>{"model", "value", "cov", "prior_std",
+                                         "q", "true_value"}
+                 : std::set<std::string>{"model", "value", "cov", "prior_std",
+                                         "true_value"}));
   p->line = Reader::Line(node);
   p->dim = dim;
   const YAML::Node model = node["model"];
@@ -220,6 +222,11 @@ Status ParseParameter(const Reader& rd, const YAML::Node& node,
     FGS_RETURN_IF_ERROR(
         rd.Vector(node["value"], what + " value", dim, &p->value));
     p->has_value = true;
+  }
+  if (node["true_value"]) {
+    FGS_RETURN_IF_ERROR(rd.Vector(node["true_value"], what + " true_value", dim,
+                                  &p->true_value));
+    p->has_true_value = true;
   }
   FGS_RETURN_IF_ERROR(rd.Covariance(node, what, "cov", "prior_std", dim,
                                     &p->prior_cov, &p->has_prior,
@@ -296,6 +303,12 @@ Status ParseSensor(const Reader& rd, const std::string& name,
       return rd.Error(node["scale"]["value"],
                       what + " scale: a value of " +
                           std::to_string(s->scale.value[0]) +
+                          " makes 1 + k <= 0, an impossible scale");
+    }
+    if (s->scale.has_true_value && !(1.0 + s->scale.true_value[0] > 0.0)) {
+      return rd.Error(node["scale"]["true_value"],
+                      what + " scale: a true_value of " +
+                          FormatDouble(s->scale.true_value[0]) +
                           " makes 1 + k <= 0, an impossible scale");
     }
   }
@@ -457,6 +470,10 @@ void EmitParameter(YAML::Emitter& out, const char* key,
     } else {
       EmitVector(out, p.prior_cov.diagonal().cwiseSqrt());
     }
+  }
+  if (p.has_true_value) {
+    out << YAML::Key << "true_value" << YAML::Value;
+    EmitVector(out, p.true_value);
   }
   if (p.model == ParameterModel::kRandomWalk) {
     out << YAML::Key << "q" << YAML::Value;

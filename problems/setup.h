@@ -36,7 +36,11 @@ struct ParameterSpec {
   Eigen::MatrixXd prior_cov;  // from cov or prior_std
   bool cov_given = false;     // prior_cov came from `cov` (a calibration)
   Eigen::MatrixXd q;          // random-walk density Q, per second
-  int line = 0;               // where it was declared
+  // `true_value`: the value fgs_simulate uses as the truth (a random walk's
+  // first state). The estimators ignore it, so that one setup serves both.
+  bool has_true_value = false;
+  Eigen::VectorXd true_value;
+  int line = 0;  // where it was declared
 
   bool enabled() const { return model != ParameterModel::kNone; }
   // True if the parameter is estimated (not held fixed).

@@ -72,20 +72,28 @@ Status Simulate(const Setup& setup, double duration, uint64_t seed,
   }
   std::sort(events.begin(), events.end());
 
-  // True biases and scales.
+  // True biases and scales: true_value, a held value, a draw from the prior
+  // (centred at value), or zero.
+  auto true_value = [&g](const ParameterSpec& p) -> Eigen::VectorXd {
+    if (p.has_true_value) return p.true_value;
+    const int dim = p.has_prior ? static_cast<int>(p.prior_cov.rows()) : p.dim;
+    const Eigen::VectorXd mean =
+        p.has_value ? p.value : Eigen::VectorXd::Zero(dim);
+    return p.has_prior ? Eigen::VectorXd(mean + g.Draw(p.prior_cov)) : mean;
+  };
   std::vector<Eigen::VectorXd> bias(num_sensors);
   std::vector<double> scale(num_sensors, 0.0);
   for (int s = 0; s < num_sensors; ++s) {
     const SensorSpec& spec = setup.sensors[s];
-    if (spec.bias.enabled()) {
-      bias[s] = spec.bias.has_value   ? spec.bias.value
-                : spec.bias.has_prior ? g.Draw(spec.bias.prior_cov)
-                                      : Eigen::VectorXd::Zero(spec.type->dim);
-    }
+    if (spec.bias.enabled()) bias[s] = true_value(spec.bias);
+    if (spec.scale.enabled()) scale[s] = true_value(spec.scale)[0];
+    if (spec.bias.model == ParameterModel::kConstant)
+      sim->true_parameters.push_back({t0, spec.name, bias[s], {}});
     if (spec.scale.enabled()) {
-      scale[s] = spec.scale.has_value   ? spec.scale.value[0]
-                 : spec.scale.has_prior ? g.Draw(spec.scale.prior_cov)[0]
-                                        : 0.0;
+      sim->true_parameters.push_back({t0,
+                                      spec.name + ":scale",
+                                      Eigen::VectorXd::Constant(1, scale[s]),
+                                      {}});
     }
   }
 
@@ -113,6 +121,8 @@ Status Simulate(const Setup& setup, double duration, uint64_t seed,
     if (spec.bias.model == ParameterModel::kRandomWalk && last_t[s] > t0) {
       bias[s] += g.Draw(spec.bias.q * dt);
     }
+    if (spec.bias.model == ParameterModel::kRandomWalk)
+      sim->true_parameters.push_back({t, spec.name, bias[s], {}});
     double h[2] = {0.0, 0.0};
     if (type.integral == Integral::kSpeed) {
       h[0] = truth.distance - last[s].distance;

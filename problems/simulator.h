@@ -7,10 +7,12 @@
 //   increments of v and of (phi, omega), and the position by the exact arc
 //   of each step.
 // - Sensor k reports at t0 + i / rate_k (setup key `rate`, Hz, default 1).
-// - A bias or scale with a `value` is that value; without one it is drawn
-//   from its prior (zero without a prior). A random-walk bias walks from it
-//   with its Q. Integrated types measure the true integral over the interval
-//   since the sensor's previous row (the prior's time for the first).
+// - The true value of a bias or scale (the first state of a random walk):
+//   its `true_value` if the setup gives one; else a held `value` (no prior);
+//   else a draw from the prior the estimators use, N(value or 0, cov); else
+//   zero. A random-walk bias walks from it with its Q. Integrated types measure
+//   the true integral over the interval since the sensor's previous row (the
+//   prior's time for the first).
 
 #ifndef FGS_PROBLEMS_SIMULATOR_H_
 #define FGS_PROBLEMS_SIMULATOR_H_
@@ -24,6 +26,7 @@
 #include "problems/log.h"
 #include "problems/setup.h"
 #include "problems/status.h"
+#include "problems/trajectory.h"
 
 namespace fgs {
 
@@ -35,6 +38,10 @@ struct Simulation {
   // The true bias (at the end of the run, for random walks) and scale.
   std::map<std::string, Eigen::VectorXd> biases;
   std::map<std::string, double> scales;
+  // The same as rows for WriteParameterEstimates (no covariance): a
+  // constant bias or a scale ("name:scale") once, at the prior's time; a
+  // random-walk bias at every row time of its sensor, its true path.
+  std::vector<ParameterEstimate> true_parameters;
 };
 
 Status Simulate(const Setup& setup, double duration, uint64_t seed,

@@ -190,9 +190,14 @@ Status WriteParameterEstimates(const std::string& path,
                                 " is not finite");
     }
   }
+  // Without any covariance (a simulation's true values): no P columns.
+  bool with_cov = false;
+  for (const ParameterEstimate& r : rows) with_cov |= r.cov.size() > 0;
   std::string out = "t,sensor";
   for (int i = 1; i <= m; ++i) out += ",s" + std::to_string(i);
-  for (const std::string& name : CovarianceColumnNames(m)) out += "," + name;
+  if (with_cov) {
+    for (const std::string& name : CovarianceColumnNames(m)) out += "," + name;
+  }
   out += "\n";
   for (const ParameterEstimate& r : rows) {
     const int d = static_cast<int>(r.value.size());
@@ -201,10 +206,11 @@ Status WriteParameterEstimates(const std::string& path,
       out += ",";
       if (i < d) out += FormatDouble(r.value[i]);
     }
-    for (int i = 0; i < m; ++i) {
+    for (int i = 0; i < m && with_cov; ++i) {
       for (int j = i; j < m; ++j) {
         out += ",";
-        if (i < d && j < d) out += FormatDouble(r.cov(i, j));
+        if (i < r.cov.rows() && j < r.cov.cols())
+          out += FormatDouble(r.cov(i, j));
       }
     }
     out += "\n";
