@@ -44,9 +44,10 @@ LogReader::LogReader(const std::string& path, const Setup& setup)
 
 bool LogReader::Next(Measurement* m) {
   if (!status_.ok()) return false;
-  std::string line;
+  std::string_view line;
+  std::vector<std::string_view>& f = fields_;
   while (lines_.Next(&line)) {
-    const std::vector<std::string> f = SplitCsvLine(line);
+    SplitCsvFields(line, &f);
     if (first_) {
       first_ = false;
       if (!f.empty() && f[0] == "t") {
@@ -63,18 +64,19 @@ bool LogReader::Next(Measurement* m) {
       return false;
     }
     if (!ParseFiniteDouble(f[0], &m->t)) {
-      status_ = lines_.Error("time '" + f[0] + "' is not a finite number");
+      status_ = lines_.Error("time '" + std::string(f[0]) +
+                             "' is not a finite number");
       return false;
     }
     if (std::abs(m->t) > kMaxAbsTime) {
-      status_ = lines_.Error("time " + f[0] +
+      status_ = lines_.Error("time " + std::string(f[0]) +
                              " is beyond +-1e11 s (times are in seconds)");
       return false;
     }
-    m->sensor = setup_.FindSensor(f[1]);
+    m->sensor = setup_.FindSensor(std::string(f[1]));
     if (m->sensor < 0) {
-      status_ = lines_.Error("unknown sensor '" + f[1] + "' (not in " +
-                             setup_.path + ")");
+      status_ = lines_.Error("unknown sensor '" + std::string(f[1]) +
+                             "' (not in " + setup_.path + ")");
       return false;
     }
     const SensorSpec& s = setup_.sensors[m->sensor];
@@ -88,15 +90,16 @@ bool LogReader::Next(Measurement* m) {
     }
     for (int i = 0; i < m->dim; ++i) {
       if (!ParseFiniteDouble(f[2 + i], &m->y[i])) {
-        status_ = lines_.Error("value y" + std::to_string(i + 1) + " '" +
-                               f[2 + i] + "' is not a finite number");
+        status_ =
+            lines_.Error("value y" + std::to_string(i + 1) + " '" +
+                         std::string(f[2 + i]) + "' is not a finite number");
         return false;
       }
       const std::string why = Implausible(*s.type, i, m->y[i]);
       if (!why.empty()) {
         status_ = lines_.Error("value y" + std::to_string(i + 1) + " '" +
-                               f[2 + i] + "' of sensor '" + s.name + "' (" +
-                               s.type->name + ") " + why);
+                               std::string(f[2 + i]) + "' of sensor '" +
+                               s.name + "' (" + s.type->name + ") " + why);
         return false;
       }
     }
@@ -162,15 +165,23 @@ Status WriteLog(const std::string& path, const Setup& setup,
   int max_dim = 1;
   for (const SensorSpec& s : setup.sensors)
     max_dim = std::max(max_dim, s.type->dim);
-  std::string out = "t,sensor";
+  AtomicFileWriter file(path);
+  std::string& out = file.buffer();
+  out = "t,sensor";
   for (int i = 0; i < max_dim; ++i) out += ",y" + std::to_string(i + 1);
   out += "\n";
   for (const Measurement& m : rows) {
-    out += FormatDouble(m.t) + "," + setup.sensors[m.sensor].name;
-    for (int i = 0; i < m.dim; ++i) out += "," + FormatDouble(m.y[i]);
-    out += "\n";
+    AppendDouble(&out, m.t);
+    out += ',';
+    out += setup.sensors[m.sensor].name;
+    for (int i = 0; i < m.dim; ++i) {
+      out += ',';
+      AppendDouble(&out, m.y[i]);
+    }
+    out += '\n';
+    file.MaybeFlush();
   }
-  return WriteFileAtomically(path, out);
+  return file.Commit();
 }
 
 }  // namespace fgs

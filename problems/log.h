@@ -5,6 +5,7 @@
 #define FGS_PROBLEMS_LOG_H_
 
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "problems/csv.h"
@@ -35,6 +36,7 @@ class LogReader {
   const Setup& setup_;
   Status status_;
   bool first_ = true;
+  std::vector<std::string_view> fields_;  // of the current line
 };
 
 // Reads the whole log and sorts it by time (stable: rows at equal times keep

@@ -162,20 +162,28 @@ Status WriteEstimates(const std::string& path, const std::vector<double>& t,
                                 FormatDouble(t[k]) + " is not finite");
     }
   }
-  std::string out = "t";
+  AtomicFileWriter file(path);
+  std::string& out = file.buffer();
+  out = "t";
   for (int i = 1; i <= n; ++i) out += ",x" + std::to_string(i);
   for (const std::string& name : CovarianceColumnNames(n)) out += "," + name;
   out += "\n";
-  out.reserve(out.size() + t.size() * (n + n * (n + 1) / 2 + 1) * 24);
   for (size_t k = 0; k < t.size(); ++k) {
-    out += FormatDouble(t[k]);
-    for (int i = 0; i < n; ++i) out += "," + FormatDouble(x[k][i]);
+    AppendDouble(&out, t[k]);
     for (int i = 0; i < n; ++i) {
-      for (int j = i; j < n; ++j) out += "," + FormatDouble(P[k](i, j));
+      out += ',';
+      AppendDouble(&out, x[k][i]);
     }
-    out += "\n";
+    for (int i = 0; i < n; ++i) {
+      for (int j = i; j < n; ++j) {
+        out += ',';
+        AppendDouble(&out, P[k](i, j));
+      }
+    }
+    out += '\n';
+    file.MaybeFlush();
   }
-  return WriteFileAtomically(path, out);
+  return file.Commit();
 }
 
 Status WriteParameterEstimates(const std::string& path,
