@@ -10,7 +10,8 @@
 // command must exit 0. Its output must match the README line by line: the
 // words exactly, the numbers to 1e-3 relative (so the README cannot go
 // stale), except on latency lines, which are timings, and a "..." line ends
-// the comparison for that command.
+// the comparison for that command. (The sanitizer build checks the exit
+// codes only.) tools/update_readme_examples.py writes the outputs back.
 
 #include <cstdlib>
 #include <sstream>
@@ -115,6 +116,9 @@ TEST(ReadmeExamples, EveryCommandRunsAsWrittenAndPrintsWhatTheReadmeShows) {
       const Command& c = session[i];
       SCOPED_TRACE("README.md:" + std::to_string(c.line) + ": " + c.text);
       EXPECT_EQ(status[i], 0) << "stderr of the session:\n" << run.err;
+#ifdef FGS_SANITIZED
+      continue;  // an -O1 build may take other iteration counts: exit codes
+#endif
       const auto& actual = outputs[i];
       for (std::size_t k = 0; k < c.expected.size(); ++k) {
         if (c.expected[k] == "...") break;
