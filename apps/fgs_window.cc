@@ -1,14 +1,19 @@
 // fgs_window: sliding-window (fixed-lag) estimation, the log's rows taken in
 // file order as if they arrived in that order.
 
+#include <algorithm>
 #include <cmath>
 #include <iostream>
+#include <map>
+#include <string>
+#include <vector>
 
 #include "apps/app_util.h"
 #include "gflags/gflags.h"
 #include "problems/log.h"
 #include "problems/output_file.h"
 #include "problems/setup.h"
+#include "problems/trajectory.h"
 #include "solver/sliding_window.h"
 #include "solver/window_output.h"
 
@@ -21,6 +26,16 @@ DEFINE_string(out, "",
 DEFINE_string(
     lagged_out, "",
     "output: the estimate of each state as it leaves the window (CSV)");
+DEFINE_string(biases_out, "",
+              "output: every estimated bias and scale with its covariance, "
+              "in fgs_smooth's --biases_out format (CSV: t,sensor,s1[,s2..],"
+              "P11,..): each random-walk bias state as it leaves the window "
+              "(fixed lag), each constant bias and scale at the end of the "
+              "run (given every row)");
+DEFINE_string(filtered_biases_out, "",
+              "output: the filtered estimate of every estimated bias and "
+              "scale at each processed time (the times of --out; CSV, the "
+              "columns of --biases_out)");
 DEFINE_int32(window, 0, "the window as a number of states (>= 1)");
 DEFINE_double(lag, -1.0, "the window as a time span in seconds (>= 0)");
 DEFINE_string(solver, "square_root",
@@ -41,12 +56,29 @@ Status WriteAll(const std::vector<WindowEstimate>& estimates,
   return Status::Ok();
 }
 
+// fgs_smooth's row order: by sensor in the setup's order, a sensor's bias
+// (its states in time order) before its scale.
+void SortAsBatch(const Setup& setup, std::vector<ParameterEstimate>* rows) {
+  std::map<std::string, int> rank;
+  for (size_t i = 0; i < setup.sensors.size(); ++i) {
+    rank[setup.sensors[i].name] = static_cast<int>(2 * i);
+    rank[setup.sensors[i].name + ":scale"] = static_cast<int>(2 * i + 1);
+  }
+  std::stable_sort(rows->begin(), rows->end(),
+                   [&](const ParameterEstimate& a, const ParameterEstimate& b) {
+                     return rank.at(a.sensor) < rank.at(b.sensor);
+                   });
+}
+
 Status Run() {
   FGS_RETURN_IF_ERROR(RequireFlags(
       {{"setup", FLAGS_setup}, {"log", FLAGS_log}, {"out", FLAGS_out}}));
   FGS_RETURN_IF_ERROR(
       CheckOutputs({{"setup", FLAGS_setup}, {"log", FLAGS_log}},
-                   {{"out", FLAGS_out}, {"lagged_out", FLAGS_lagged_out}}));
+                   {{"out", FLAGS_out},
+                    {"lagged_out", FLAGS_lagged_out},
+                    {"biases_out", FLAGS_biases_out},
+                    {"filtered_biases_out", FLAGS_filtered_biases_out}}));
   WindowOptions options;
   const bool by_count =
       !gflags::GetCommandLineFlagInfoOrDie("window").is_default;
@@ -76,6 +108,9 @@ Status Run() {
   options.max_iterations = FLAGS_max_iterations;
   options.source = FLAGS_log;
   options.cpu_latency = true;
+  const bool biases = !FLAGS_biases_out.empty();
+  const bool filtered_biases = !FLAGS_filtered_biases_out.empty();
+  options.parameter_estimates = biases || filtered_biases;
 
   Setup setup;
   FGS_RETURN_IF_ERROR(LoadSetup(FLAGS_setup, &setup));
@@ -90,9 +125,22 @@ Status Run() {
   }
 
   SlidingWindow window(setup, options);
+  // The bias files are written whole at the end, with fgs_smooth's writer
+  // (WriteParameterEstimates: atomically, the header's width from the rows).
+  std::vector<ParameterEstimate> lagged_parameters, filtered_parameters;
   auto process = [&]() -> Status {
     FGS_RETURN_IF_ERROR(window.Process());
     FGS_RETURN_IF_ERROR(WriteAll(window.filtered(), &out));
+    if (biases) {
+      lagged_parameters.insert(lagged_parameters.end(),
+                               window.departed_parameters().begin(),
+                               window.departed_parameters().end());
+    }
+    if (filtered_biases) {
+      filtered_parameters.insert(filtered_parameters.end(),
+                                 window.filtered_parameters().begin(),
+                                 window.filtered_parameters().end());
+    }
     return WriteAll(window.departed(), lagged_ptr);
   };
   Measurement m;
@@ -120,8 +168,23 @@ Status Run() {
   if (rows == 0) return Status::AtLine(FLAGS_log, 0, "the log has no rows");
   FGS_RETURN_IF_ERROR(process());
   std::vector<WindowEstimate> rest;
-  FGS_RETURN_IF_ERROR(window.WindowEstimates(&rest));
+  std::vector<ParameterEstimate> rest_parameters;
+  FGS_RETURN_IF_ERROR(
+      window.WindowEstimates(&rest, biases ? &rest_parameters : nullptr));
   FGS_RETURN_IF_ERROR(WriteAll(rest, lagged_ptr));
+  // The bias files first: they check that every value is finite, and a run
+  // that fails there leaves no output at all.
+  if (biases) {
+    lagged_parameters.insert(lagged_parameters.end(), rest_parameters.begin(),
+                             rest_parameters.end());
+    SortAsBatch(setup, &lagged_parameters);
+    FGS_RETURN_IF_ERROR(
+        WriteParameterEstimates(FLAGS_biases_out, lagged_parameters));
+  }
+  if (filtered_biases) {
+    FGS_RETURN_IF_ERROR(WriteParameterEstimates(FLAGS_filtered_biases_out,
+                                                filtered_parameters));
+  }
   FGS_RETURN_IF_ERROR(out.Commit());
   if (lagged_ptr != nullptr) FGS_RETURN_IF_ERROR(lagged.Commit());
 
@@ -151,6 +214,21 @@ Status Run() {
               << FLAGS_lagged_out;
   }
   std::cout << "\n";
+  if (biases || filtered_biases) {
+    std::cout << "wrote";
+    if (biases) {
+      std::cout << " " << lagged_parameters.size()
+                << " bias and scale estimates (fixed lag) to "
+                << FLAGS_biases_out;
+    }
+    if (biases && filtered_biases) std::cout << " and";
+    if (filtered_biases) {
+      std::cout << " " << filtered_parameters.size()
+                << " filtered bias and scale estimates to "
+                << FLAGS_filtered_biases_out;
+    }
+    std::cout << "\n";
+  }
   return Status::Ok();
 }
 
@@ -163,7 +241,8 @@ int main(int argc, char** argv) {
       "order, as they would arrive; a window of the newest states is solved "
       "and the states that leave it are marginalised exactly.\n"
       "usage: fgs_window --setup=setup.yaml --log=log.csv --out=filtered.csv "
-      "(--window=N | --lag=SECONDS) [--lagged_out=lagged.csv]",
+      "(--window=N | --lag=SECONDS) [--lagged_out=lagged.csv] "
+      "[--biases_out=biases.csv] [--filtered_biases_out=filtered_biases.csv]",
       &argc, &argv);
   fgs::Status s = fgs::NoPositionalArguments(argc, argv);
   if (s.ok()) s = fgs::Run();

@@ -5,6 +5,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <utility>
 
@@ -176,7 +177,8 @@ struct SlidingWindow::Impl {
   Status PushRow(const Measurement& m);
   Status Process();
   Status ProcessStep();
-  Status WindowEstimates(std::vector<WindowEstimate>* estimates);
+  Status WindowEstimates(std::vector<WindowEstimate>* estimates,
+                         std::vector<ParameterEstimate>* parameters);
 
   // Push's parts.
   // The state a row at t shares: the nearest in the window within the
@@ -224,7 +226,15 @@ struct SlidingWindow::Impl {
                    const Eigen::VectorXd& dx);
   Status Solve();
   Status SolveCeres();
-  Status FilteredAt(Block* state, WindowEstimate* estimate);
+  Status FilteredAt(Block* state, WindowEstimate* estimate,
+                    std::vector<ParameterEstimate>* parameters);
+  // The estimated bias and scale blocks that a filtered estimate at state
+  // time t reports, in the setup's order (ParametersAt's): each sensor's
+  // constant bias or its random-walk bias state at t, then its scale.
+  std::vector<const Block*> ParameterBlocksAt(double t) const;
+  // A bias or scale block's estimate, as fgs_smooth reports it.
+  ParameterEstimate ParameterOf(const Block& b, double t, const double* x,
+                                const Eigen::MatrixXd& P) const;
   void Marginalize(const std::vector<Block*>& leaving);
   WindowEstimate EstimateOf(const Block& state, const Eigen::MatrixXd& P) const;
   std::string Label(const Block& b) const;
@@ -267,6 +277,8 @@ struct SlidingWindow::Impl {
   double reported_t = kNoTime;  // filtered estimates are reported after it
   std::vector<WindowEstimate> filtered;
   std::vector<WindowEstimate> departed;
+  std::vector<ParameterEstimate> filtered_parameters;  // parameter_estimates
+  std::vector<ParameterEstimate> departed_parameters;
   bool has_newest = false;
   WindowEstimate newest;
   WindowCounters counters;
@@ -1320,16 +1332,57 @@ WindowEstimate SlidingWindow::Impl::EstimateOf(const Block& state,
   return e;
 }
 
-Status SlidingWindow::Impl::FilteredAt(Block* state, WindowEstimate* estimate) {
+std::vector<const Block*> SlidingWindow::Impl::ParameterBlocksAt(
+    double t) const {
+  std::vector<const Block*> blocks;
+  for (const SensorState& ss : sensors) {
+    if (ss.bias != nullptr && !ss.bias->fixed) blocks.push_back(ss.bias.get());
+    for (const auto& w : ss.walk) {
+      if (w->t == t) blocks.push_back(w.get());
+    }
+    if (ss.scale != nullptr && !ss.scale->fixed) {
+      blocks.push_back(ss.scale.get());
+    }
+  }
+  return blocks;
+}
+
+ParameterEstimate SlidingWindow::Impl::ParameterOf(
+    const Block& b, double t, const double* x, const Eigen::MatrixXd& P) const {
+  const SensorSpec& spec = setup.sensors[b.sensor];
+  ParameterEstimate e;
+  e.t = t;
+  e.sensor = spec.name;
+  e.value = Eigen::Map<const Eigen::VectorXd>(x, b.size());
+  if (b.kind == Block::Kind::kScale) {
+    e.sensor += ":scale";
+  } else {
+    // As the batch smoother reports a bias: angle components wrapped.
+    const uint32_t angles = BiasAngleMask(spec);
+    for (int i = 0; i < b.size(); ++i) {
+      if (angles & (1u << i)) e.value[i] = WrapAngle(e.value[i]);
+    }
+  }
+  e.cov = P;
+  return e;
+}
+
+Status SlidingWindow::Impl::FilteredAt(
+    Block* state, WindowEstimate* estimate,
+    std::vector<ParameterEstimate>* parameters) {
   // The factors whose data are no later than the state's time, and every
   // block they touch (a marginal prior may reach a later block; it then
-  // enters through the prior alone, which is its marginal).
+  // enters through the prior alone, which is its marginal). A constant bias
+  // or scale is reported when one of them other than its own prior touches
+  // it: a row at or before t (or a marginal prior made from such rows).
   const double t = state->t;
   Ordering sub;
+  std::vector<const Block*> informed;
   for (const auto& f : factors) {
     if (f->t > t) continue;
     for (Block* b : f->blocks) {
       if (!b->fixed) sub.blocks.push_back(b);
+      if (f->kind != Factor::Kind::kParameterPrior) informed.push_back(b);
     }
   }
   std::sort(sub.blocks.begin(), sub.blocks.end());
@@ -1356,6 +1409,23 @@ Status SlidingWindow::Impl::FilteredAt(Block* state, WindowEstimate* estimate) {
       double v = state->x_ref[i] + dx[off + i];
       if (state_angles[i]) v = WrapAngle(v);
       estimate->x[i] = v;
+    }
+    if (parameters != nullptr) {
+      std::vector<double> x;
+      for (const Block* b : ParameterBlocksAt(t)) {
+        if (b->order < 0) continue;  // not in the sub-problem
+        if (b->kind != Block::Kind::kWalk &&
+            std::find(informed.begin(), informed.end(), b) == informed.end()) {
+          continue;
+        }
+        const int boff = sub_qr.offset(b->order);
+        x.resize(b->size());
+        for (int i = 0; i < b->size(); ++i) {
+          x[i] = b->x_ref[i] + dx[boff + i];
+        }
+        parameters->push_back(
+            ParameterOf(*b, t, x.data(), sub_qr.MarginalCovariance(b->order)));
+      }
     }
   }
   for (Block* b : sub.blocks) b->order = -1;
@@ -1444,6 +1514,8 @@ void SlidingWindow::Impl::Marginalize(const std::vector<Block*>& leaving) {
 Status SlidingWindow::Impl::Process() {
   filtered.clear();
   departed.clear();
+  filtered_parameters.clear();
+  departed_parameters.clear();
   FGS_RETURN_IF_ERROR(options_status);
   if (!dirty) return Status::Ok();
   const double cpu_start = options.cpu_latency ? ThreadCpuSeconds() : 0.0;
@@ -1534,13 +1606,23 @@ Status SlidingWindow::Impl::ProcessStep() {
   Block* last = states.back().get();
   newest = EstimateOf(*last, qr.MarginalCovariance(last->order));
   has_newest = true;
+  std::vector<ParameterEstimate>* parameters =
+      options.parameter_estimates ? &filtered_parameters : nullptr;
   for (auto& s : states) {
     if (s->t <= reported_t) continue;
     WindowEstimate e;
     if (s.get() == last) {
       e = newest;
+      // Every bias and scale block of the window is in this step's
+      // factorisation, and every constant one a row has informed.
+      if (parameters != nullptr) {
+        for (const Block* b : ParameterBlocksAt(last->t)) {
+          parameters->push_back(ParameterOf(*b, last->t, b->x.data(),
+                                            qr.MarginalCovariance(b->order)));
+        }
+      }
     } else {
-      FGS_RETURN_IF_ERROR(FilteredAt(s.get(), &e));
+      FGS_RETURN_IF_ERROR(FilteredAt(s.get(), &e, parameters));
     }
     filtered.push_back(std::move(e));
   }
@@ -1549,6 +1631,13 @@ Status SlidingWindow::Impl::ProcessStep() {
   for (int i = first_main; i < new_first; ++i) {
     departed.push_back(
         EstimateOf(*states[i], qr.MarginalCovariance(states[i]->order)));
+  }
+  if (options.parameter_estimates) {
+    for (const Block* b : leaving) {
+      if (b->kind != Block::Kind::kWalk) continue;
+      departed_parameters.push_back(
+          ParameterOf(*b, b->t, b->x.data(), qr.MarginalCovariance(b->order)));
+    }
   }
 
   if (!leaving.empty()) Marginalize(leaving);
@@ -1571,8 +1660,10 @@ Status SlidingWindow::Impl::ProcessStep() {
 }
 
 Status SlidingWindow::Impl::WindowEstimates(
-    std::vector<WindowEstimate>* estimates) {
+    std::vector<WindowEstimate>* estimates,
+    std::vector<ParameterEstimate>* parameters) {
   estimates->clear();
+  if (parameters != nullptr) parameters->clear();
   FGS_RETURN_IF_ERROR(options_status);
   Ordering all;
   for (auto& s : states) all.blocks.push_back(s.get());
@@ -1608,6 +1699,26 @@ Status SlidingWindow::Impl::WindowEstimates(
       }
       estimates->push_back(std::move(e));
     }
+    if (parameters != nullptr) {
+      // By sensor: its random-walk bias states, its constant bias, its
+      // scale (constants at the prior's time, as fgs_smooth writes them).
+      std::vector<double> x;
+      for (SensorState& ss : sensors) {
+        std::vector<const Block*> blocks;
+        for (const auto& w : ss.walk) blocks.push_back(w.get());
+        for (const Block* c : {ss.bias.get(), ss.scale.get()}) {
+          if (c != nullptr && !c->fixed) blocks.push_back(c);
+        }
+        for (const Block* b : blocks) {
+          const int off = final_qr.offset(b->order);
+          x.resize(b->size());
+          for (int i = 0; i < b->size(); ++i) x[i] = b->x_ref[i] + dx[off + i];
+          const double t = b->kind == Block::Kind::kWalk ? b->t : setup.prior_t;
+          parameters->push_back(ParameterOf(
+              *b, t, x.data(), final_qr.MarginalCovariance(b->order)));
+        }
+      }
+    }
   }
   for (Block* b : all.blocks) b->order = -1;
   return status;
@@ -1627,8 +1738,18 @@ const std::vector<WindowEstimate>& SlidingWindow::departed() const {
 }
 bool SlidingWindow::has_newest() const { return impl_->has_newest; }
 const WindowEstimate& SlidingWindow::newest() const { return impl_->newest; }
-Status SlidingWindow::WindowEstimates(std::vector<WindowEstimate>* estimates) {
-  return impl_->WindowEstimates(estimates);
+Status SlidingWindow::WindowEstimates(
+    std::vector<WindowEstimate>* estimates,
+    std::vector<ParameterEstimate>* parameters) {
+  return impl_->WindowEstimates(estimates, parameters);
+}
+const std::vector<ParameterEstimate>& SlidingWindow::filtered_parameters()
+    const {
+  return impl_->filtered_parameters;
+}
+const std::vector<ParameterEstimate>& SlidingWindow::departed_parameters()
+    const {
+  return impl_->departed_parameters;
 }
 double SlidingWindow::newest_time() const { return impl_->states.back()->t; }
 double SlidingWindow::oldest_time() const {

@@ -63,6 +63,7 @@
 #include "problems/log.h"
 #include "problems/setup.h"
 #include "problems/status.h"
+#include "problems/trajectory.h"
 #include "solver/core/gate.h"
 #include "solver/window_latency.h"
 
@@ -94,6 +95,10 @@ struct WindowOptions {
   // machine the wall-clock latency includes the time the thread waited for
   // a core. Each clock read costs about 0.4 us, so it is off by default.
   bool cpu_latency = false;
+  // Also report the estimated biases and scales at every step
+  // (filtered_parameters(), departed_parameters()): one marginal covariance
+  // per such block and step. Off by default.
+  bool parameter_estimates = false;
 };
 
 // An error if the options are out of range.
@@ -174,13 +179,39 @@ class SlidingWindow {
   // with its estimate given every row up to the newest time: the fixed-lag
   // smoothed estimate.
   const std::vector<WindowEstimate>& departed() const;
+
+  // Biases and scales, with options.parameter_estimates (else empty), as
+  // fgs_smooth reports them (ParameterEstimate, problems/trajectory.h:
+  // sensor "name" for a bias, "name:scale" for a scale; angle components of
+  // a bias wrapped; covariances from the window's factorisation).
+  //
+  // filtered_parameters(): for each state of filtered(), in that order, the
+  // filtered estimates at its time t (given the rows at times <= t), with
+  // that t: every estimated constant bias and scale that a row at or before
+  // t has informed, and each random-walk bias state at t; within a time,
+  // sensors in the setup's order, a sensor's bias before its scale.
+  const std::vector<ParameterEstimate>& filtered_parameters() const;
+  // The random-walk bias states marginalised in this Process(), oldest
+  // first, at their times, each with its estimate given every row up to the
+  // newest time: the fixed-lag smoothed estimate. (A chain's newest bias
+  // state stays until its sensor's next row, so it may leave after the state
+  // it sits at.) Constant biases and scales never leave.
+  const std::vector<ParameterEstimate>& departed_parameters() const;
   // The newest state's estimate after the last Process() (false before).
   bool has_newest() const;
   const WindowEstimate& newest() const;
 
   // The smoothed estimate of every state still in the window, oldest first
-  // (at the end of a run: with departed(), every state appears once).
-  Status WindowEstimates(std::vector<WindowEstimate>* estimates);
+  // (at the end of a run: with departed(), every state appears once). With
+  // `parameters` (whatever options.parameter_estimates): also the smoothed
+  // estimates of the random-walk bias states still in the window and of
+  // every estimated constant bias and scale that a row has informed (at the
+  // prior's time, as fgs_smooth writes them), by sensor in the setup's
+  // order, a sensor's bias states (oldest first) before its scale. At the
+  // end of a run, departed_parameters() and these hold every bias state
+  // once, and the constants given every row.
+  Status WindowEstimates(std::vector<WindowEstimate>* estimates,
+                         std::vector<ParameterEstimate>* parameters = nullptr);
 
   // The newest state's time (the prior's at the start).
   double newest_time() const;
