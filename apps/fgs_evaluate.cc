@@ -24,8 +24,12 @@ DEFINE_string(estimates, "",
               "estimates with covariances (CSV, as fgs_smooth writes)");
 DEFINE_string(truth, "", "truth (CSV t,x1..xn, or a subset of the columns)");
 DEFINE_string(setup, "",
-              "sensor setup (YAML, optional): checked against the estimates' "
-              "state, and given to the plots (sensor positions)");
+              "sensor setup (YAML, optional): the estimates' and the truth's "
+              "columns are checked against its state model, and it is given "
+              "to the plots (sensor positions)");
+DEFINE_double(time_tolerance, 1e-9,
+              "a truth row and an estimate match when their times differ by "
+              "at most this many seconds (the nearest estimate is taken)");
 DEFINE_string(plot_dir, "",
               "after evaluating, write the plots of tools/plot_fgs.py "
               "(trajectory, errors, NEES) into this folder (created if "
@@ -149,18 +153,22 @@ fgs::Status RunPlotTool(const std::string& script,
 
 int main(int argc, char** argv) {
   fgs::InitProgram(
-      "Compares estimates with a truth at the truth's times: position and "
-      "velocity RMSE (and heading RMSE for ct), and the average NEES over "
-      "the truth's components with its 95 % chi-square interval (angle errors "
-      "wrapped).\n"
+      "Compares estimates with a truth at the truth's times: the rows "
+      "matched and skipped, position and velocity RMSE (and heading RMSE "
+      "for ct), and the average NEES over the truth's components (angle "
+      "errors wrapped) against the 95 % chi-square interval of the mean for "
+      "the NEES series' effective sample size (its rows are correlated in "
+      "time; docs/formats.md).\n"
       "usage: fgs_evaluate --estimates=estimates.csv --truth=truth.csv "
-      "[--setup=setup.yaml] [--plot_dir=DIR]",
+      "[--setup=setup.yaml] [--time_tolerance=S] [--plot_dir=DIR]",
       &argc, &argv);
   using fgs::Fail;
   fgs::Status s = fgs::NoPositionalArguments(argc, argv);
   if (s.ok())
     s = fgs::RequireFlags(
         {{"estimates", FLAGS_estimates}, {"truth", FLAGS_truth}});
+  if (s.ok() && !(FLAGS_time_tolerance >= 0.0 && FLAGS_time_tolerance <= 1e6))
+    s = fgs::Status::Error("--time_tolerance must lie in [0, 1e6] s");
   if (!s.ok()) return Fail(s);
   // Found before any work, so that a run does not fail at its end.
   std::string plot_tool;
@@ -177,39 +185,30 @@ int main(int argc, char** argv) {
                                      "python3-numpy, python3-matplotlib)"));
     }
   }
-  int dim = -1;
-  if (!FLAGS_setup.empty()) {
-    fgs::Setup setup;
+  fgs::Setup setup;
+  const bool has_setup = !FLAGS_setup.empty();
+  if (has_setup) {
     if (s = fgs::LoadSetup(FLAGS_setup, &setup); !s.ok()) return Fail(s);
-    dim = setup.state_dim();
   }
   fgs::StateTable estimates, truth;
   if (s = fgs::ReadStateTable(FLAGS_estimates, -1, &estimates); !s.ok())
     return Fail(s);
-  if (dim != -1 && estimates.dim != dim) {
-    return Fail(fgs::Status::Error(
-        FLAGS_estimates + ": " + std::to_string(estimates.dim) +
-        " state columns, but the state of " + FLAGS_setup + " has " +
-        std::to_string(dim)));
+  if (has_setup) {
+    s = fgs::CheckStateTableAgainstSetup(estimates, /*is_truth=*/false, setup);
+    if (!s.ok()) return Fail(s);
   }
   if (s = fgs::ReadStateTable(FLAGS_truth, estimates.dim, &truth); !s.ok())
     return Fail(s);
-  fgs::Evaluation ev;
-  if (s = fgs::EvaluateEstimates(estimates, truth, &ev); !s.ok())
-    return Fail(s);
-  std::printf("rows %d\n", ev.rows);
-  std::printf("position_rmse %.6g\n", ev.position_rmse);
-  if (ev.has_velocity) std::printf("velocity_rmse %.6g\n", ev.velocity_rmse);
-  if (ev.has_heading) std::printf("heading_rmse %.6g\n", ev.heading_rmse);
-  if (estimates.has_cov) {
-    std::printf(
-        "nees %.6g (%d dof per row; 95%% interval of the mean [%.6g, %.6g]: "
-        "%s)\n",
-        ev.nees_mean, ev.nees_dof, ev.nees_low, ev.nees_high,
-        ev.nees_mean >= ev.nees_low && ev.nees_mean <= ev.nees_high
-            ? "inside"
-            : "outside");
+  if (has_setup) {
+    s = fgs::CheckStateTableAgainstSetup(truth, /*is_truth=*/true, setup);
+    if (!s.ok()) return Fail(s);
   }
+  fgs::EvaluateOptions options;
+  options.time_tolerance = FLAGS_time_tolerance;
+  fgs::Evaluation ev;
+  if (s = fgs::EvaluateEstimates(estimates, truth, options, &ev); !s.ok())
+    return Fail(s);
+  std::fputs(fgs::FormatEvaluation(ev, options).c_str(), stdout);
   if (!FLAGS_plot_dir.empty()) {
     std::vector<std::string> args = {"--estimates=" + FLAGS_estimates,
                                      "--truth=" + FLAGS_truth,
