@@ -199,7 +199,8 @@ Status WriteParameterEstimates(const std::string& path,
     }
   }
   // Without any covariance (a simulation's true values): no P columns.
-  bool with_cov = false;
+  // (An empty file of estimates keeps them: it is estimates, none yet.)
+  bool with_cov = rows.empty();
   for (const ParameterEstimate& r : rows) with_cov |= r.cov.size() > 0;
   std::string out = "t,sensor";
   for (int i = 1; i <= m; ++i) out += ",s" + std::to_string(i);

@@ -52,7 +52,8 @@ struct ParameterEstimate {
 
 // Writes bias and scale estimates, atomically. Rows of smaller dimension
 // than the widest leave the extra columns empty. Without any covariance (all
-// cov empty, a simulation's true values) the file has no P columns.
+// cov empty, a simulation's true values; rows not empty) the file has no
+// P columns.
 Status WriteParameterEstimates(const std::string& path,
                                const std::vector<ParameterEstimate>& rows);
 
