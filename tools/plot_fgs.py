@@ -206,6 +206,35 @@ def chi2_quantile_refined(p, dof):
     return x
 
 
+def effective_sample_size(series):
+    """n / tau, tau the integrated autocorrelation time by Geyer's initial
+    monotone sequence (as fgs_evaluate, problems/metrics.cc)."""
+    x = np.asarray(series, dtype=float)
+    n = len(x)
+    if n == 0:
+        return 0.0
+    x = x - x.mean()
+    size = 1
+    while size < 2 * n:
+        size *= 2
+    f = np.fft.rfft(x, size)
+    gamma = np.fft.irfft(f * np.conj(f), size)[:n] / n
+    if not gamma[0] > 0:
+        return float(n)
+    total, previous = 0.0, np.inf
+    for k in range(0, n - 1, 2):
+        g = gamma[k] + gamma[k + 1]
+        if not g > 0:
+            break
+        g = min(g, previous)
+        total += g
+        previous = g
+    tau = (-gamma[0] + 2.0 * total) / gamma[0]
+    if not tau > 1.0:
+        return float(n)
+    return max(1.0, n / tau)
+
+
 def chi2_quantile(p, dof):
     try:
         from scipy.stats import chi2  # optional
@@ -1133,16 +1162,21 @@ def plot_nees(pl, state, est, truth):
         title = "NEES of the %s (%d dof)" % (what, dof)
         if m:
             mean = float(np.mean(nees[ok]))
-            mlo = chi2_quantile(0.025, m * dof) / m
-            mhi = chi2_quantile(0.975, m * dof) / m
+            # The rows are correlated in time: the interval of the mean is
+            # that of n_eff independent samples (fgs_evaluate's; docs/
+            # formats.md, "Evaluation").
+            n_eff = effective_sample_size(nees[ok])
+            mlo = chi2_quantile(0.025, n_eff * dof) / n_eff
+            mhi = chi2_quantile(0.975, n_eff * dof) / n_eff
             inside = float(np.mean((nees[ok] >= lo) & (nees[ok] <= hi)))
             ax.axhline(mean, color="tab:red", lw=0.8, ls=":",
                        label="mean %.3g" % mean)
-            title += (": mean %.3g (95 %% interval of the mean of %d "
-                      "independent states [%.3g, %.3g]: %s); %.1f %% of "
-                      "states inside the band" % (mean, m, mlo, mhi,
-                                    "inside" if mlo <= mean <= mhi
-                                    else "outside", 100 * inside))
+            title += (": mean %.3g (95 %% interval of the mean for an "
+                      "effective sample size of %.0f of %d states "
+                      "[%.3g, %.3g]: %s); %.1f %% of states inside the "
+                      "band" % (mean, n_eff, m, mlo, mhi,
+                                "inside" if mlo <= mean <= mhi
+                                else "outside", 100 * inside))
         # Log scale: over-confidence (large NEES) and under-confidence
         # (NEES near 0) read alike.
         ax.set_yscale("log")
