@@ -6,6 +6,7 @@
 
 #include "apps/app_util.h"
 #include "gflags/gflags.h"
+#include "problems/path_list.h"
 #include "problems/setup.h"
 #include "solver/calibrator.h"
 
@@ -13,10 +14,12 @@ DEFINE_string(setup, "",
               "sensor setup (YAML); biases and scales with model: constant and "
               "no value are calibrated");
 DEFINE_string(logs, "",
-              "training logs, comma separated (CSV: t,sensor,y1[,y2])");
+              "training logs (CSV: t,sensor,y1[,y2]), comma separated, or "
+              "@list.txt: one path a line, relative to the list's folder "
+              "(docs/fleet.md)");
 DEFINE_string(truths, "",
               "optional truths, one per log in the same order, comma separated "
-              "(CSV: t,x1..xn or a subset of the columns)");
+              "or @list.txt (CSV: t,x1..xn or a subset of the columns)");
 DEFINE_string(out, "", "output: the calibrated setup (YAML)");
 DEFINE_bool(estimate_noise, false,
             "also re-estimate each sensor's R from the residuals and write it");
@@ -38,26 +41,6 @@ DEFINE_int32(threads, 1, "threads for --solver=ceres (1 to 64)");
 DEFINE_bool(quiet, false, "no progress lines on stderr");
 
 namespace {
-
-fgs::Status SplitList(const std::string& flag, const std::string& value,
-                      std::vector<std::string>* items) {
-  items->clear();
-  if (value.empty()) return fgs::Status::Ok();
-  size_t start = 0;
-  for (;;) {
-    const size_t comma = value.find(',', start);
-    const std::string item = value.substr(
-        start, comma == std::string::npos ? std::string::npos : comma - start);
-    if (item.empty()) {
-      return fgs::Status::Error("--" + flag + " has an empty file name in '" +
-                                value + "'");
-    }
-    items->push_back(item);
-    if (comma == std::string::npos) break;
-    start = comma + 1;
-  }
-  return fgs::Status::Ok();
-}
 
 std::string Stds(const Eigen::MatrixXd& cov) {
   std::string out;
@@ -97,16 +80,12 @@ int main(int argc, char** argv) {
     return Fail(fgs::Status::Error("--solver must be fgs or ceres, not '" +
                                    FLAGS_solver + "'"));
   }
-  std::vector<std::string> log_paths, truth_paths;
-  if (s = SplitList("logs", FLAGS_logs, &log_paths); !s.ok()) return Fail(s);
-  if (s = SplitList("truths", FLAGS_truths, &truth_paths); !s.ok())
-    return Fail(s);
-  if (!truth_paths.empty() && truth_paths.size() != log_paths.size()) {
-    return Fail(fgs::Status::Error(
-        "--truths names " + std::to_string(truth_paths.size()) +
-        " file(s) but --logs names " + std::to_string(log_paths.size()) +
-        ": give one truth per log, in the same order"));
-  }
+  fgs::PathList log_list, truth_list;
+  s = fgs::ExpandPairedPathLists("logs", FLAGS_logs, "truths", FLAGS_truths,
+                                 &log_list, &truth_list);
+  if (!s.ok()) return Fail(s);
+  const std::vector<std::string>& log_paths = log_list.paths;
+  const std::vector<std::string>& truth_paths = truth_list.paths;
   {
     std::vector<std::pair<std::string, std::string>> inputs = {
         {"setup", FLAGS_setup}};

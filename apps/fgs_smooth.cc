@@ -1,21 +1,37 @@
-// fgs_smooth: batch-smooths a log.
+// fgs_smooth: batch-smooths a log, or many logs of one setup (--logs,
+// solver/smooth_many.h, docs/fleet.md).
 
+#include <algorithm>
+#include <chrono>
 #include <cmath>
+#include <iomanip>
 #include <iostream>
 
 #include "apps/app_util.h"
 #include "gflags/gflags.h"
 #include "problems/log.h"
+#include "problems/path_list.h"
 #include "problems/setup.h"
 #include "problems/trajectory.h"
 #include "solver/batch_smoother.h"
+#include "solver/smooth_many.h"
 
 DEFINE_string(setup, "", "sensor setup (YAML)");
 DEFINE_string(log, "", "measurement log (CSV: t,sensor,y1[,y2])");
+DEFINE_string(logs, "",
+              "instead of --log, many logs of the one setup, each smoothed on "
+              "its own: comma separated, or @list.txt (one path a line, "
+              "relative to the list's folder; docs/fleet.md); needs --out_dir");
 DEFINE_string(out, "", "output: every state with its covariance (CSV)");
+DEFINE_string(out_dir, "",
+              "with --logs, instead of --out: the folder (created if missing) "
+              "for one <stem>.csv per log");
 DEFINE_string(
     biases_out, "",
     "output: every estimated bias and scale with its covariance (CSV)");
+DEFINE_bool(write_biases, false,
+            "with --logs, instead of --biases_out: also <stem>.biases.csv per "
+            "log in --out_dir");
 DEFINE_string(initial_guess, "smoother",
               "the start: smoother (the filter and an RTS pass; default), "
               "filter, prior, or a CSV of states (an estimates or truth file "
@@ -29,11 +45,115 @@ DEFINE_string(solver, "fgs",
               "or ceres (Ceres's Levenberg-Marquardt, a reference)");
 DEFINE_int32(max_iterations, 200,
              "solver iterations at most, per stage (1 to 10000)");
-DEFINE_int32(threads, 1, "threads for --solver=ceres (1 to 64)");
+DEFINE_int32(threads, 1,
+             "with --log: threads for --solver=ceres; with --logs: logs "
+             "smoothed at once, each solve on one thread (1 to 64)");
 DEFINE_bool(
     allow_unconverged, false,
     "write the result, with a warning, even if the solver did not converge");
 DEFINE_bool(quiet, false, "no progress lines");
+
+namespace {
+
+// fgs_smooth --logs: every log of the list into --out_dir, a summary table.
+int SmoothFleet(const fgs::SmootherOptions& smoother) {
+  using fgs::Fail;
+  const auto start = std::chrono::steady_clock::now();
+  fgs::PathList logs;
+  fgs::Status s = fgs::ExpandPathList("logs", FLAGS_logs, &logs);
+  fgs::Setup setup;
+  if (s.ok()) s = fgs::LoadSetup(FLAGS_setup, &setup);
+  if (!s.ok()) return Fail(s);
+  fgs::SmoothManyOptions options;
+  options.smoother = smoother;
+  options.num_threads = FLAGS_threads;
+  options.out_dir = FLAGS_out_dir;
+  options.write_biases = FLAGS_write_biases;
+  options.other_inputs = {FLAGS_setup};
+  options.progress = fgs::ProgramProgress(FLAGS_quiet);
+  std::vector<fgs::LogSmoothing> results;
+  if (s = fgs::SmoothMany(setup, logs, options, &results); !s.ok())
+    return Fail(s);
+  for (const std::string& line : fgs::SummaryTable(results)) {
+    std::cout << line << "\n";
+  }
+  std::string failed_names;
+  int written = 0;
+  for (const fgs::LogSmoothing& r : results) {
+    for (const std::string& note : r.notes) {
+      std::cout << r.log << ": " << note << "\n";
+    }
+    for (const std::string& w : r.warnings) fgs::Warn(r.log + ": " + w);
+    written += r.written;
+    if (!r.status.ok())
+      failed_names += (failed_names.empty() ? "" : ", ") + r.log;
+  }
+  const int failed = fgs::CountFailed(results);
+  const double seconds =
+      std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
+          .count();
+  std::cout << "smoothed " << results.size()
+            << (results.size() == 1 ? " log (" : " logs (") << written
+            << " written, " << failed << " failed) on "
+            << std::min<size_t>(FLAGS_threads, results.size())
+            << " thread(s) in " << std::fixed << std::setprecision(2) << seconds
+            << " s into " << FLAGS_out_dir << "\n";
+  std::cout.flush();
+  if (failed > 0) {
+    return Fail(fgs::Status::Error(
+        std::to_string(failed) + " of " + std::to_string(results.size()) +
+        " logs failed (" + failed_names + "; see the table); " +
+        (written > 0 ? "the others' outputs are written" : "nothing written")));
+  }
+  return 0;
+}
+
+// --log/--logs, --out/--out_dir and their companions: which mode, and an
+// error for a mixture.
+fgs::Status CheckMode(bool guess_is_file) {
+  auto both = [](const char* a, const char* b, const char* why) {
+    return fgs::Status::Error(std::string("--") + a + " and --" + b +
+                              " are mutually exclusive (" + why + ")");
+  };
+  if (!FLAGS_log.empty() && !FLAGS_logs.empty()) {
+    return both("log", "logs", "one log, or a list of logs");
+  }
+  if (!FLAGS_out.empty() && !FLAGS_out_dir.empty()) {
+    return both("out", "out_dir",
+                "--out is one log's estimates, --out_dir the folder for "
+                "--logs");
+  }
+  if (FLAGS_logs.empty()) {
+    if (!FLAGS_out_dir.empty()) {
+      return fgs::Status::Error(
+          "--out_dir goes with --logs; one --log writes --out");
+    }
+    if (FLAGS_write_biases) {
+      return fgs::Status::Error(
+          "--write_biases goes with --logs; one --log writes --biases_out");
+    }
+    return fgs::Status::Ok();
+  }
+  if (!FLAGS_out.empty()) {
+    return fgs::Status::Error(
+        "--out is one file: with --logs give --out_dir, the folder for one "
+        "<stem>.csv per log");
+  }
+  if (!FLAGS_biases_out.empty()) {
+    return fgs::Status::Error(
+        "--biases_out is one file: with --logs give --write_biases, for one "
+        "<stem>.biases.csv per log in --out_dir");
+  }
+  if (guess_is_file) {
+    return fgs::Status::Error(
+        "--initial_guess=FILE is one log's start: with --logs it must be "
+        "smoother, filter or prior");
+  }
+  return fgs::RequireFlags(
+      {{"setup", FLAGS_setup}, {"out_dir", FLAGS_out_dir}});
+}
+
+}  // namespace
 
 int main(int argc, char** argv) {
   fgs::InitProgram(
@@ -41,17 +161,21 @@ int main(int argc, char** argv) {
       "biases and scales, the marginal covariance of every state, and how "
       "well the model fits each sensor.\n"
       "usage: fgs_smooth --setup=setup.yaml --log=log.csv --out=estimates.csv "
-      "[--biases_out=biases.csv]",
+      "[--biases_out=biases.csv]\n"
+      "   or: fgs_smooth --setup=setup.yaml --logs=@logs.txt|a.csv,b.csv "
+      "--out_dir=DIR [--write_biases] [--threads=N] (docs/fleet.md)",
       &argc, &argv);
   using fgs::Fail;
   fgs::Status s = fgs::NoPositionalArguments(argc, argv);
-  if (s.ok())
-    s = fgs::RequireFlags(
-        {{"setup", FLAGS_setup}, {"log", FLAGS_log}, {"out", FLAGS_out}});
   const bool guess_is_file = FLAGS_initial_guess != "smoother" &&
                              FLAGS_initial_guess != "filter" &&
                              FLAGS_initial_guess != "prior";
-  if (s.ok()) {
+  const bool fleet = !FLAGS_logs.empty();
+  if (s.ok()) s = CheckMode(guess_is_file);
+  if (s.ok() && !fleet)
+    s = fgs::RequireFlags(
+        {{"setup", FLAGS_setup}, {"log", FLAGS_log}, {"out", FLAGS_out}});
+  if (s.ok() && !fleet) {
     s = fgs::CheckOutputs(
         {{"setup", FLAGS_setup},
          {"log", FLAGS_log},
@@ -86,6 +210,7 @@ int main(int argc, char** argv) {
   options.allow_unconverged = FLAGS_allow_unconverged;
   options.scale_log_det = FLAGS_marginal_scales;
   options.progress = fgs::ProgramProgress(FLAGS_quiet);
+  if (fleet) return SmoothFleet(options);
 
   fgs::Setup setup;
   if (s = fgs::LoadSetup(FLAGS_setup, &setup); !s.ok()) return Fail(s);
