@@ -32,7 +32,6 @@
 #include "Eigen/Cholesky"
 #include "Eigen/Core"
 #include "Eigen/LU"
-#include "factors/cv_motion_factor.h"
 #include "gtest/gtest.h"
 #include "problems/csv.h"
 #include "problems/log.h"
@@ -42,6 +41,7 @@
 #include "problems/trajectory.h"
 #include "solver/batch_smoother.h"
 #include "solver/sliding_window.h"
+#include "tests/augmented_kalman.h"
 #include "tests/test_problems.h"
 #include "tests/test_util.h"
 
@@ -56,80 +56,8 @@ using Problem = testing::LinearProblem;
 // --- The oracle
 // ---------------------------------------------------------------
 
-// The textbook Kalman filter on z = [x, b_s for each biased gnss sensor],
-// independent of the factor code (F, Q, H written out): biases are constant
-// in the prediction; a random-walk bias steps from its sensor's previous row
-// time: P_bb += q (t - t_w) (nothing before its first row, where the chain
-// starts with its prior, as in the batch graph); a row has H = [I 0 | I at
-// its bias]; Joseph-form update.
-class AugmentedKalman {
- public:
-  explicit AugmentedKalman(const Setup& setup) : setup_(setup) {
-    offset_.assign(setup.sensors.size(), -1);
-    int d = 4;
-    for (size_t s = 0; s < setup.sensors.size(); ++s) {
-      if (setup.sensors[s].bias.enabled()) {
-        offset_[s] = d;
-        d += 2;
-      }
-    }
-    z_ = Eigen::VectorXd::Zero(d);
-    P_ = Eigen::MatrixXd::Zero(d, d);
-    z_.head(4) = setup.prior_mean;
-    P_.topLeftCorner(4, 4) = setup.prior_cov;
-    for (size_t s = 0; s < setup.sensors.size(); ++s) {
-      if (offset_[s] < 0) continue;
-      z_.segment(offset_[s], 2) = setup.sensors[s].bias.value;
-      P_.block(offset_[s], offset_[s], 2, 2) = setup.sensors[s].bias.prior_cov;
-    }
-    t_ = setup.prior_t;
-    walk_t_.assign(setup.sensors.size(), -1.0);
-  }
-
-  void Add(const Measurement& m) {
-    const double dt = m.t - t_;
-    const int d = static_cast<int>(z_.size());
-    if (dt > 0.0) {
-      Eigen::MatrixXd F = Eigen::MatrixXd::Identity(d, d);
-      F.topLeftCorner(4, 4) = CvMotionFactor::Transition(dt);
-      z_ = F * z_;
-      P_ = F * P_ * F.transpose();
-      P_.topLeftCorner(4, 4) +=
-          CvMotionFactor::ProcessNoise(dt, setup_.motion_noise[0]);
-      t_ = m.t;
-    }
-    const ParameterSpec& bias = setup_.sensors[m.sensor].bias;
-    const int o = offset_[m.sensor];
-    if (bias.model == ParameterModel::kRandomWalk) {
-      if (walk_t_[m.sensor] >= 0.0 && m.t > walk_t_[m.sensor]) {
-        P_.block(o, o, 2, 2) += bias.q * (m.t - walk_t_[m.sensor]);
-      }
-      walk_t_[m.sensor] = m.t;
-    }
-    Eigen::MatrixXd H = Eigen::MatrixXd::Zero(2, d);
-    H.leftCols(2).setIdentity();
-    if (o >= 0) H.middleCols(o, 2).setIdentity();
-    const Eigen::Matrix2d& R = setup_.sensors[m.sensor].R;
-    const Eigen::Vector2d e = Eigen::Vector2d(m.y[0], m.y[1]) - H * z_;
-    const Eigen::Matrix2d S = H * P_ * H.transpose() + R;
-    const Eigen::MatrixXd K = P_ * H.transpose() * S.inverse();
-    z_ += K * e;
-    const Eigen::MatrixXd I = Eigen::MatrixXd::Identity(d, d) - K * H;
-    P_ = I * P_ * I.transpose() + K * R * K.transpose();
-  }
-  Eigen::VectorXd bias(int s) const { return z_.segment(offset_[s], 2); }
-  Eigen::MatrixXd bias_cov(int s) const {
-    return P_.block(offset_[s], offset_[s], 2, 2);
-  }
-
- private:
-  Setup setup_;
-  std::vector<int> offset_;
-  Eigen::VectorXd z_;
-  Eigen::MatrixXd P_;
-  double t_ = 0.0;
-  std::vector<double> walk_t_;
-};
+// The oracle: tests/augmented_kalman.h.
+using testing::AugmentedKalman;
 
 std::vector<Measurement> Sorted(std::vector<Measurement> rows) {
   std::stable_sort(
