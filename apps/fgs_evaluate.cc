@@ -17,6 +17,7 @@
 #include "apps/app_util.h"
 #include "gflags/gflags.h"
 #include "problems/metrics.h"
+#include "problems/parameter_table.h"
 #include "problems/setup.h"
 #include "problems/trajectory.h"
 
@@ -30,6 +31,13 @@ DEFINE_string(setup, "",
 DEFINE_double(time_tolerance, 1e-9,
               "a truth row and an estimate match when their times differ by "
               "at most this many seconds (the nearest estimate is taken)");
+DEFINE_string(biases, "",
+              "optional, with --truth_biases: bias and scale estimates (as "
+              "fgs_smooth --biases_out writes) to score against the truth");
+DEFINE_string(truth_biases, "",
+              "the true biases and scales (as fgs_simulate --truth_biases "
+              "writes): per constant its error and z = error / reported std; "
+              "per random walk its RMSE and NEES over the rows matched");
 DEFINE_string(plot_dir, "",
               "after evaluating, write the plots of tools/plot_fgs.py "
               "(trajectory, errors, NEES) into this folder (created if "
@@ -160,7 +168,8 @@ int main(int argc, char** argv) {
       "the NEES series' effective sample size (its rows are correlated in "
       "time; docs/formats.md).\n"
       "usage: fgs_evaluate --estimates=estimates.csv --truth=truth.csv "
-      "[--setup=setup.yaml] [--time_tolerance=S] [--plot_dir=DIR]",
+      "[--setup=setup.yaml] [--time_tolerance=S] [--biases=B "
+      "--truth_biases=TB] [--plot_dir=DIR]",
       &argc, &argv);
   using fgs::Fail;
   fgs::Status s = fgs::NoPositionalArguments(argc, argv);
@@ -169,7 +178,23 @@ int main(int argc, char** argv) {
         {{"estimates", FLAGS_estimates}, {"truth", FLAGS_truth}});
   if (s.ok() && !(FLAGS_time_tolerance >= 0.0 && FLAGS_time_tolerance <= 1e6))
     s = fgs::Status::Error("--time_tolerance must lie in [0, 1e6] s");
+  if (s.ok() && FLAGS_biases.empty() != FLAGS_truth_biases.empty())
+    s = fgs::Status::Error("--biases and --truth_biases go together");
   if (!s.ok()) return Fail(s);
+  // Read before any output, so that a bad file leaves no half a report.
+  std::vector<fgs::ParameterEstimate> biases, truth_biases;
+  if (!FLAGS_biases.empty()) {
+    bool cov = false;
+    if (s = fgs::ReadParameterTable(FLAGS_biases, &biases, &cov); !s.ok())
+      return Fail(s);
+    if (!cov) {
+      return Fail(fgs::Status::AtLine(
+          FLAGS_biases, 1, "--biases has no covariance columns P11..."));
+    }
+    if (s = fgs::ReadParameterTable(FLAGS_truth_biases, &truth_biases, &cov);
+        !s.ok())
+      return Fail(s);
+  }
   // Found before any work, so that a run does not fail at its end.
   std::string plot_tool;
   if (!FLAGS_plot_dir.empty()) {
@@ -208,7 +233,17 @@ int main(int argc, char** argv) {
   fgs::Evaluation ev;
   if (s = fgs::EvaluateEstimates(estimates, truth, options, &ev); !s.ok())
     return Fail(s);
-  std::fputs(fgs::FormatEvaluation(ev, options).c_str(), stdout);
+  std::string report = fgs::FormatEvaluation(ev, options);
+  if (!biases.empty()) {
+    std::vector<fgs::ParameterScore> scores;
+    int truth_only = 0;
+    s = fgs::ScoreParameters(biases, truth_biases, FLAGS_time_tolerance,
+                             &scores, &truth_only);
+    if (!s.ok())
+      return Fail(fgs::Status::Error(FLAGS_biases + ": " + s.message()));
+    report += fgs::FormatParameterScores(scores, truth_only);
+  }
+  std::fputs(report.c_str(), stdout);
   if (!FLAGS_plot_dir.empty()) {
     std::vector<std::string> args = {"--estimates=" + FLAGS_estimates,
                                      "--truth=" + FLAGS_truth,
