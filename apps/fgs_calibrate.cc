@@ -59,9 +59,10 @@ int main(int argc, char** argv) {
       "without truths, and writes the setup with value and cov filled in for "
       "every calibrated parameter. Fails, naming them, if the logs cannot "
       "determine some parameters.\n"
-      "usage: fgs_calibrate --setup=setup.yaml --logs=a.csv,b.csv "
-      "[--truths=ta.csv,tb.csv] --out=calibrated.yaml [--estimate_noise] "
-      "[--allow_unobservable]",
+      "usage: fgs_calibrate --setup=setup.yaml --logs=a.csv,b.csv|@logs.txt "
+      "[--truths=ta.csv,tb.csv|@truths.txt] --out=calibrated.yaml "
+      "[--estimate_noise] [--allow_unobservable] (list files: "
+      "docs/fleet.md)",
       &argc, &argv);
   using fgs::Fail;
   fgs::Status s = fgs::NoPositionalArguments(argc, argv);
