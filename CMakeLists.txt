@@ -78,7 +78,8 @@ install(TARGETS fgs_factors fgs_problems fgs_solver EXPORT fgsTargets
         ARCHIVE DESTINATION ${CMAKE_INSTALL_LIBDIR}
         LIBRARY DESTINATION ${CMAKE_INSTALL_LIBDIR})
 install(TARGETS ${FGS_APPS} RUNTIME DESTINATION ${CMAKE_INSTALL_BINDIR})
-install(DIRECTORY factors problems solver DESTINATION include/fgs FILES_MATCHING PATTERN "*.h")
+install(DIRECTORY factors problems solver DESTINATION include/fgs FILES_MATCHING PATTERN "*.h"
+        PATTERN "*_impl.h" EXCLUDE)
 install(EXPORT fgsTargets NAMESPACE fgs:: DESTINATION ${CMAKE_INSTALL_LIBDIR}/cmake/fgs)
 configure_package_config_file(cmake/fgsConfig.cmake.in
   ${CMAKE_CURRENT_BINARY_DIR}/fgsConfig.cmake
