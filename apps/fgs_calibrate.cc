@@ -37,7 +37,11 @@ DEFINE_bool(marginal_scales, false,
 DEFINE_string(solver, "fgs",
               "fgs (Levenberg-Marquardt on the square-root system; default) "
               "or ceres (Ceres's Levenberg-Marquardt, a reference)");
-DEFINE_int32(threads, 1, "threads for --solver=ceres (1 to 64)");
+DEFINE_int32(threads, 1,
+             "threads (1 to 64): the logs are started and eliminated in "
+             "parallel, each log on one thread at a time; the answer is the "
+             "same, bit for bit, at every count (with --solver=ceres, "
+             "Ceres's threads)");
 DEFINE_bool(quiet, false, "no progress lines on stderr");
 
 namespace {

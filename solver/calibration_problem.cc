@@ -1,6 +1,9 @@
 #include "solver/calibration_problem.h"
 
+#include <mutex>
+
 #include "glog/logging.h"
+#include "solver/core/parallel_for.h"
 #include "solver/initializer.h"
 
 namespace fgs {
@@ -49,7 +52,7 @@ Status JointProblem::Build(const Setup& setup,
                            const std::vector<CalibrationLog>& logs,
                            const std::vector<SharedBlock>& shared_blocks,
                            const std::set<int>& held, const JointProblem* warm,
-                           Progress* progress) {
+                           int num_threads, Progress* progress) {
   const bool warm_ok = warm != nullptr && warm->graphs_.size() == logs.size();
   if (warm_ok) {
     for (const SharedBlock& b : shared_blocks) {
@@ -67,6 +70,7 @@ Status JointProblem::Build(const Setup& setup,
   }
   constraints_.resize(logs.size());
   gated_measurements_.resize(logs.size());
+  // The graphs, one after another (they share the problem) ...
   for (size_t i = 0; i < logs.size(); ++i) {
     const CalibrationLog& log = logs[i];
     FactorGraphOptions o;
@@ -79,7 +83,16 @@ Status JointProblem::Build(const Setup& setup,
     auto graph = std::make_unique<FactorGraph>();
     FGS_RETURN_IF_ERROR(
         BuildFactorGraph(setup, log.rows, log.path, o, graph.get()));
-    FactorGraph& g = *graph;
+    graphs_.push_back(std::move(graph));
+  }
+  // ... then each log started on its own, the logs in parallel: each
+  // touches only its own graph's states and blocks.
+  std::vector<std::vector<GatedMeasurement>> gated(logs.size());
+  std::mutex mutex;
+  int started = 0;
+  ParallelFor(num_threads, static_cast<int>(logs.size()), [&](int i) {
+    const CalibrationLog& log = logs[i];
+    FactorGraph& g = *graphs_[i];
     const FactorGraph* before = warm_ok ? warm->graphs_[i].get() : nullptr;
     if (before != nullptr && before->states.size() == g.states.size()) {
       g.states = before->states;
@@ -91,36 +104,42 @@ Status JointProblem::Build(const Setup& setup,
       gated_measurements_[i] = warm->gated_measurements_[i];
     } else {
       // Each log on its own: its filter holds the calibration at its prior.
-      std::vector<GatedMeasurement> gated;
-      InitializeStates(InitialGuess::kSmoother, &g, &gated);
-      for (const GatedMeasurement& m : gated) {
+      InitializeStates(InitialGuess::kSmoother, &g, &gated[i]);
+      for (const GatedMeasurement& m : gated[i]) {
         gated_measurements_[i].push_back(m.measurement);
-        GatedRow row;
-        row.source = static_cast<int>(i);
-        row.row = g.measurements[m.measurement].row;
-        row.line = log.rows[row.row].line;
-        row.sensor = g.measurements[m.measurement].sensor;
-        row.nis = m.nis;
-        row.threshold = m.threshold;
-        gated_.Add(row);
       }
       if (log.has_truth) InitializeFromTruth(log.truth, &g);
-    }
-    for (int m : gated_measurements_[i]) {
-      problem_.residual(g.measurements[m].residual).active = false;
     }
     if (log.has_truth) {
       ApplyTruth(log.truth, &g, &constraints_[i]);
       if (before == nullptr) PredictFreeStates(constraints_[i], &g);
     }
-    VLOG(1) << "log " << i + 1 << "/" << logs.size() << " " << log.path << ": "
-            << log.rows.size() << " rows, " << g.num_states() << " states";
+    std::lock_guard<std::mutex> lock(mutex);
+    ++started;
     if (progress != nullptr) {
       progress->Update("starting the logs", [&]() {
-        return std::to_string(i + 1) + " of " + std::to_string(logs.size());
+        return std::to_string(started) + " of " + std::to_string(logs.size());
       });
     }
-    graphs_.push_back(std::move(graph));
+  });
+  for (size_t i = 0; i < logs.size(); ++i) {
+    const FactorGraph& g = *graphs_[i];
+    for (const GatedMeasurement& m : gated[i]) {
+      GatedRow row;
+      row.source = static_cast<int>(i);
+      row.row = g.measurements[m.measurement].row;
+      row.line = logs[i].rows[row.row].line;
+      row.sensor = g.measurements[m.measurement].sensor;
+      row.nis = m.nis;
+      row.threshold = m.threshold;
+      gated_.Add(row);
+    }
+    for (int m : gated_measurements_[i]) {
+      problem_.residual(g.measurements[m].residual).active = false;
+    }
+    VLOG(1) << "log " << i + 1 << "/" << logs.size() << " " << logs[i].path
+            << ": " << logs[i].rows.size() << " rows, " << g.num_states()
+            << " states";
   }
   if (warm_ok) gated_ = warm->gated_;
   for (int h : held) {

@@ -40,11 +40,12 @@ class JointProblem {
   // it has one), or, with warm (the previous round's, for the same logs),
   // at warm's states and calibration. The rows a log's filter gates are
   // left out, once and for all: warm's verdicts are kept. The shared blocks
-  // in `held` are held at their prior's mean.
+  // in `held` are held at their prior's mean. The logs are started on up to
+  // num_threads threads (the start does not depend on the count).
   Status Build(const Setup& setup, const std::vector<CalibrationLog>& logs,
                const std::vector<SharedBlock>& shared_blocks,
                const std::set<int>& held, const JointProblem* warm,
-               Progress* progress);
+               int num_threads, Progress* progress);
 
   // The problem block of a shared block, or -1 if no log has rows of it.
   int Block(const SharedBlock& b) const;

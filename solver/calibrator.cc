@@ -52,14 +52,14 @@ struct Pass {
 // undetermined is named in rank_deficient_logs.
 Status LogsOnlyCovariances(JointProblem& jp,
                            const std::vector<SharedBlock>& shared_blocks,
-                           Pass* pass) {
+                           int num_threads, Pass* pass) {
   LeastSquares& problem = jp.problem();
   std::vector<double> weights(problem.num_residual_blocks(), 1.0);
   for (const auto& g : jp.graphs()) weights[g->prior] = 0.0;
   std::vector<int> order = pass->order;
   for (;;) {
-    const Ordering ordering(problem, order);
-    BlockQr qr(ordering.sizes());
+    const Ordering ordering(problem, order, num_threads);
+    BlockQr qr(ordering.sizes(), ordering.partition());
     double cost = 0.0;
     const EvaluationFault f =
         Linearize(problem, ordering, &qr, &cost, &weights);
@@ -112,7 +112,7 @@ Status RunPass(const Setup& setup, const std::vector<CalibrationLog>& logs,
   JointProblem& jp = *pass->jp;
   FGS_RETURN_IF_ERROR(jp.Build(setup, logs, shared_blocks, held,
                                warm != nullptr ? warm->jp.get() : nullptr,
-                               options.progress));
+                               options.num_threads, options.progress));
   const std::vector<int> states = jp.StateBlocks();
   pass->order = states;
   for (size_t i = 0; i < shared_blocks.size(); ++i) {
@@ -147,7 +147,7 @@ Status RunPass(const Setup& setup, const std::vector<CalibrationLog>& logs,
   if (!solved.converged) {
     LOG(WARNING) << "the solver " << solved.message;
   }
-  const Ordering ordering(jp.problem(), pass->order);
+  const Ordering ordering(jp.problem(), pass->order, options.num_threads);
   pass->cov.assign(shared_blocks.size(), Eigen::MatrixXd());
   pass->logs_cov.assign(shared_blocks.size(), Eigen::MatrixXd());
   for (size_t i = 0; i < shared_blocks.size(); ++i) {
@@ -163,7 +163,7 @@ Status RunPass(const Setup& setup, const std::vector<CalibrationLog>& logs,
     FGS_RETURN_IF_ERROR(EstimateNoise(setup, graphs, ordering,
                                       *solved.factorization, &pass->noise));
   }
-  return LogsOnlyCovariances(jp, shared_blocks, pass);
+  return LogsOnlyCovariances(jp, shared_blocks, options.num_threads, pass);
 }
 
 // The largest change of a noise std in one round, in units of its own

@@ -99,7 +99,10 @@ struct CalibratorOptions {
   bool use_ceres = false;  // Ceres's Levenberg-Marquardt (a reference)
   // Experimental: the scales' marginal likelihood (solver/scale_log_det.h).
   bool scale_log_det = false;
-  int num_threads = 1;  // Ceres only
+  // Threads: each log's start and its part of every linearisation,
+  // evaluation and factorisation (the answer is the same at every count);
+  // with use_ceres, Ceres's.
+  int num_threads = 1;
   // Progress lines for long runs (core/progress.h); null: none.
   Progress* progress = nullptr;
 };

@@ -21,7 +21,7 @@ std::string Num(double v) {
 Status Stage(LeastSquares* problem, const std::vector<int>& blocks,
              const std::string& name, const StagedSolveOptions& options,
              StagedSolveResult* result, std::unique_ptr<BlockQr>* qr) {
-  const Ordering ordering(*problem, blocks);
+  const Ordering ordering(*problem, blocks, options.num_threads);
   int ceres_iterations = 0;
   if (options.use_ceres) {
     CeresSolveOptions co;
@@ -70,7 +70,7 @@ Status Stage(LeastSquares* problem, const std::vector<int>& blocks,
 Status Covariances(LeastSquares* problem, const Ordering& ordering,
                    StagedSolveResult* result, std::unique_ptr<BlockQr>* qr) {
   if (*qr == nullptr) {
-    *qr = std::make_unique<BlockQr>(ordering.sizes());
+    *qr = std::make_unique<BlockQr>(ordering.sizes(), ordering.partition());
     double c = 0.0;
     const EvaluationFault g = Linearize(*problem, ordering, qr->get(), &c);
     if (g.failed()) return problem->Fault(g.residual, g.what);
@@ -97,9 +97,9 @@ Status SolveInStages(LeastSquares* problem, const std::vector<int>& first,
                      const StagedSolveOptions& options,
                      StagedSolveResult* result) {
   *result = StagedSolveResult();
-  const Ordering ordering(*problem, all);
+  const Ordering ordering(*problem, all, options.num_threads);
   double cost = 0.0;
-  const EvaluationFault f = EvaluateCost(*problem, &cost);
+  const EvaluationFault f = EvaluateCost(*problem, ordering, &cost);
   if (f.failed()) return problem->Fault(f.residual, f.what);
   result->initial_cost = cost;
   std::unique_ptr<BlockQr> qr;
@@ -133,7 +133,7 @@ Status SolveInStages(LeastSquares* problem, const std::vector<int>& first,
   if (!held.scale_blocks.empty()) {
     DeactivateScaleLogDets(problem);
     double c = 0.0;
-    if (!EvaluateCost(*problem, &c).failed()) result->final_cost = c;
+    if (!EvaluateCost(*problem, ordering, &c).failed()) result->final_cost = c;
   }
   result->factorization = std::move(qr);
   return Status::Ok();

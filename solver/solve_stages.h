@@ -27,7 +27,10 @@ namespace fgs {
 struct StagedSolveOptions {
   bool use_ceres = false;
   int max_iterations = 200;  // per stage
-  int num_threads = 1;       // Ceres only
+  // Ceres's threads, and the core's over the problem's parts (one log's
+  // blocks each; core/linearizer.h's Ordering): the result is the same at
+  // every count.
+  int num_threads = 1;
   bool compute_covariances = true;
   // Each estimated scale's marginal-likelihood term (scale_log_det.h); off
   // (the default): the joint maximum over states and scales.

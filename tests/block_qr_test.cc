@@ -400,5 +400,146 @@ TEST(BlockQr, BlocksSeenAsSumWithPriorSucceed) {
             1e-9 * expected.cwiseAbs().maxCoeff());
 }
 
+// A fleet: `segments` chains (one log's states each) of `chain` blocks, and
+// `border` shared blocks last that every chain's measurement rows see, with
+// the rows in random order. The partition that goes with it.
+TestProblem MakeFleetProblem(std::mt19937& rng, int segments, int chain,
+                             int border, BlockPartition* partition) {
+  TestProblem p;
+  std::uniform_int_distribution<int> chain_size(4, 5);
+  std::uniform_int_distribution<int> border_size(1, 2);
+  partition->segment_begin.clear();
+  for (int s = 0; s < segments; ++s) {
+    partition->segment_begin.push_back(s * chain);
+    for (int k = 0; k < chain; ++k) p.sizes.push_back(chain_size(rng));
+  }
+  partition->tail_begin = segments * chain;
+  for (int b = 0; b < border; ++b) p.sizes.push_back(border_size(rng));
+  std::bernoulli_distribution coupled(0.5);
+  for (int s = 0; s < segments; ++s) {
+    const int first = s * chain;
+    AddGroup(rng, {first}, p.sizes[first], &p);
+    for (int k = 1; k < chain; ++k) {
+      AddGroup(rng, {first + k - 1, first + k}, p.sizes[first + k], &p);
+    }
+    for (int k = 0; k < chain; ++k) {
+      std::vector<int> blocks = {first + k};
+      for (int b = 0; b < border; ++b) {
+        if (coupled(rng) || k == b) blocks.push_back(segments * chain + b);
+      }
+      AddGroup(rng, blocks, 2, &p);
+    }
+  }
+  // A prior on one shared block: rows of the tail alone.
+  AddGroup(rng, {segments * chain}, p.sizes[segments * chain], &p);
+  std::shuffle(p.rows.begin(), p.rows.end(), rng);
+  return p;
+}
+
+BlockQr MakeQr(const TestProblem& p, const BlockPartition& partition) {
+  BlockQr qr(p.sizes, partition);
+  for (const Rows& g : p.rows) {
+    std::vector<const double*> jac;
+    for (const RowMajor& j : g.jacobians) jac.push_back(j.data());
+    qr.AddRows(g.blocks, jac, g.r.data(), static_cast<int>(g.r.size()));
+  }
+  return qr;
+}
+
+// Each segment eliminated on its own (on any number of threads), its
+// reduced system then stacked under the tail's rows in segment order: the
+// same stacks as one pass over the blocks, so the same factorisation, step
+// and selected inverse, bit for bit.
+TEST(BlockQrPartition, SameFactorisationBitForBitAtEveryThreadCount) {
+  std::mt19937 rng(17);
+  BlockPartition partition;
+  const TestProblem p = MakeFleetProblem(rng, 5, 12, 3, &partition);
+  Eigen::VectorXd damping(p.Dim());
+  for (int i = 0; i < damping.size(); ++i) damping[i] = 0.1 + 0.01 * i;
+  BlockQr reference = MakeQr(p);
+  for (const double* d : {static_cast<const double*>(nullptr),
+                          static_cast<const double*>(damping.data())}) {
+    ASSERT_TRUE(Factorize(&reference, d).ok);
+    const Eigen::VectorXd step = reference.Step();
+    std::vector<Eigen::MatrixXd> covs;
+    reference.MarginalCovariances(&covs);
+    for (int threads : {1, 2, 3}) {
+      SCOPED_TRACE("threads " + std::to_string(threads) +
+                   (d != nullptr ? ", damped" : ""));
+      partition.num_threads = threads;
+      BlockQr qr = MakeQr(p, partition);
+      ASSERT_EQ(qr.num_parts(), 6);
+      EXPECT_EQ(qr.num_input_groups(), reference.num_input_groups());
+      EXPECT_LT(
+          (qr.ColumnNorms2() - reference.ColumnNorms2()).cwiseAbs().maxCoeff(),
+          1e-13 * reference.ColumnNorms2().maxCoeff());
+      ASSERT_TRUE(Factorize(&qr, d).ok);
+      EXPECT_EQ(qr.SquaredZ(), reference.SquaredZ());
+      const Eigen::VectorXd s = qr.Step();
+      for (int i = 0; i < s.size(); ++i) EXPECT_EQ(s[i], step[i]) << i;
+      std::vector<Eigen::MatrixXd> c;
+      qr.MarginalCovariances(&c);
+      ASSERT_EQ(c.size(), covs.size());
+      const int n = static_cast<int>(p.sizes.size());
+      for (int j = 0; j < n; ++j) {
+        EXPECT_TRUE(c[j] == covs[j]) << "block " << j;
+        for (int i = j; i < n; ++i) {
+          const double* a = qr.CovarianceBlock(j, i);
+          const double* b = reference.CovarianceBlock(j, i);
+          ASSERT_EQ(a == nullptr, b == nullptr) << j << ", " << i;
+          for (int e = 0; a != nullptr && e < p.sizes[j] * p.sizes[i]; ++e) {
+            EXPECT_EQ(a[e], b[e]) << j << ", " << i;
+          }
+        }
+      }
+      // The tail's rows of R are the sum of the segments' reduced systems
+      // with the tail's own rows: its covariance is the dense inverse's.
+      Eigen::MatrixXd jd;
+      Eigen::VectorXd rd;
+      p.Dense(&jd, &rd);
+      Eigen::MatrixXd h = jd.transpose() * jd;
+      if (d != nullptr) h += damping.cwiseAbs2().asDiagonal();
+      const Eigen::MatrixXd sigma =
+          h.llt().solve(Eigen::MatrixXd::Identity(h.rows(), h.cols()));
+      const int last = n - 1;
+      const int o = p.Offset(last);
+      EXPECT_LT((c[last] - sigma.block(o, o, p.sizes[last], p.sizes[last]))
+                    .cwiseAbs()
+                    .maxCoeff(),
+                1e-10 * sigma.diagonal().maxCoeff());
+    }
+  }
+}
+
+// The first undetermined block in block order, whichever segment's thread
+// finds it first: a block of the third segment that no row touches, and a
+// tail block without rows.
+TEST(BlockQrPartition, NamesTheFirstUndeterminedBlockAsOnePassWould) {
+  for (bool in_tail : {false, true}) {
+    std::mt19937 rng(23);
+    BlockPartition partition;
+    TestProblem p = MakeFleetProblem(rng, 4, 6, 2, &partition);
+    const int victim = in_tail ? partition.tail_begin + 1 : 2 * 6 + 3;
+    // Drop the victim's columns from every row: its column is then empty.
+    for (Rows& g : p.rows) {
+      for (size_t k = 0; k < g.blocks.size(); ++k) {
+        if (g.blocks[k] == victim) g.jacobians[k].setZero();
+      }
+    }
+    BlockQr reference = MakeQr(p);
+    const FactorizeResult expected = Factorize(&reference);
+    ASSERT_FALSE(expected.ok);
+    EXPECT_EQ(expected.block, victim);
+    for (int threads : {1, 2, 4}) {
+      partition.num_threads = threads;
+      BlockQr qr = MakeQr(p, partition);
+      const FactorizeResult f = Factorize(&qr);
+      EXPECT_FALSE(f.ok);
+      EXPECT_EQ(f.block, expected.block) << threads << " threads";
+      EXPECT_EQ(f.component, expected.component);
+    }
+  }
+}
+
 }  // namespace
 }  // namespace fgs

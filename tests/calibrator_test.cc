@@ -291,6 +291,53 @@ TEST(Calibrator, StdShrinksAsLogsAreAdded) {
 // exactly. It fails if the offset were not one block shared by the logs, if
 // its prior were counted once per log, or if the marginal covariance were
 // not the trajectories-marginalised one.
+// --threads: the logs are started, and their parts of every linearisation,
+// evaluation and factorisation run, on several threads; each log's part is
+// its own and the parts are summed in log order, so every value, covariance,
+// noise estimate and iteration count is the same, bit for bit. One log has
+// a truth, so that the logs differ in their blocks' shapes too.
+TEST(Calibrator, ThreadCountDoesNotChangeTheAnswer) {
+  const fgs::Setup setup = Parse(kBeacons);
+  const fgs::Setup truth_setup = WithTrueValues(setup, kBeaconTruth);
+  std::vector<CalibrationLog> logs;
+  for (int i = 0; i < 5; ++i) {
+    logs.push_back(
+        SimulatedLog(truth_setup, 40.0 + 5 * i, 60 + i,
+                     i == 2 ? std::vector<int>{0, 1} : std::vector<int>{}));
+  }
+  CalibratorOptions options = Quiet();
+  options.estimate_noise = true;
+  CalibrationResult serial;
+  ASSERT_TRUE(Calibrate(setup, logs, options, &serial).ok());
+  ASSERT_EQ(serial.parameters.size(), 4u);  // gnss, b0 and its scale, wheel
+  ASSERT_GT(serial.noise_rounds, 1);
+  for (int threads : {2, 3, 8}) {
+    SCOPED_TRACE(std::to_string(threads) + " threads");
+    options.num_threads = threads;
+    CalibrationResult r;
+    ASSERT_TRUE(Calibrate(setup, logs, options, &r).ok());
+    EXPECT_EQ(r.iterations, serial.iterations);
+    EXPECT_EQ(r.solves, serial.solves);
+    EXPECT_EQ(r.noise_rounds, serial.noise_rounds);
+    EXPECT_EQ(r.final_cost, serial.final_cost);
+    ASSERT_EQ(r.parameters.size(), serial.parameters.size());
+    for (size_t i = 0; i < r.parameters.size(); ++i) {
+      EXPECT_TRUE(r.parameters[i].value == serial.parameters[i].value)
+          << r.parameters[i].name;
+      EXPECT_TRUE(r.parameters[i].cov == serial.parameters[i].cov)
+          << r.parameters[i].name;
+      EXPECT_TRUE(r.parameters[i].logs_std == serial.parameters[i].logs_std)
+          << r.parameters[i].name;
+    }
+    ASSERT_EQ(r.noise.size(), serial.noise.size());
+    for (size_t s = 0; s < r.noise.size(); ++s) {
+      EXPECT_TRUE(r.noise[s].new_R == serial.noise[s].new_R) << s;
+    }
+    EXPECT_EQ(r.fit.Lines(), serial.fit.Lines());
+    EXPECT_EQ(SetupToYaml(r.setup), SetupToYaml(serial.setup));
+  }
+}
+
 TEST(Calibrator, LogsWithDifferentTrajectoriesShareOneCalibration) {
   // A loose start: each log's trajectory heads its own way.
   const std::string yaml = R"(

@@ -7,6 +7,7 @@
 
 #include "Eigen/QR"
 #include "glog/logging.h"
+#include "solver/core/parallel_for.h"
 
 namespace fgs {
 namespace {
@@ -52,87 +53,146 @@ void HouseholderInPlace(int rows, int size, int cols, double* a) {
 
 }  // namespace
 
-BlockQr::BlockQr(std::vector<int> block_sizes)
+BlockQr::BlockQr(std::vector<int> block_sizes, BlockPartition partition)
     : sizes_(std::move(block_sizes)),
+      num_threads_(std::max(1, partition.num_threads)),
       head_(sizes_.size(), -1),
-      tail_(sizes_.size(), -1) {
-  offsets_.assign(sizes_.size() + 1, 0);
-  for (size_t i = 0; i < sizes_.size(); ++i) {
-    offsets_[i + 1] = offsets_[i] + sizes_[i];
-  }
+      tail_(sizes_.size(), -1),
+      row_begin_(sizes_.size(), 0),
+      row_end_(sizes_.size(), 0) {
+  const int n = static_cast<int>(sizes_.size());
+  offsets_.assign(n + 1, 0);
+  for (int i = 0; i < n; ++i) offsets_[i + 1] = offsets_[i] + sizes_[i];
   column_norm2_ = Eigen::VectorXd::Zero(offsets_.back());
   z_ = Eigen::VectorXd::Zero(offsets_.back());
+  tail_begin_ = partition.tail_begin < 0 ? n : partition.tail_begin;
+  std::vector<int> begins = partition.segment_begin;
+  if (begins.empty()) begins.assign(1, 0);
+  CHECK_EQ(begins[0], 0);
+  CHECK_LE(tail_begin_, n);
+  CHECK(std::is_sorted(begins.begin(), begins.end()));
+  CHECK_LE(begins.back(), tail_begin_);
+  part_of_block_.assign(n, 0);
+  parts_.resize(begins.size() + 1);
+  for (size_t s = 0; s < begins.size(); ++s) {
+    Part& part = parts_[s];
+    part.begin = begins[s];
+    part.end = s + 1 < begins.size() ? begins[s + 1] : tail_begin_;
+    part.tail_norm2.assign(offsets_[n] - offsets_[tail_begin_], 0.0);
+    std::fill(part_of_block_.begin() + part.begin,
+              part_of_block_.begin() + part.end, static_cast<int>(s));
+  }
+  Part& tail = parts_.back();
+  tail.begin = tail_begin_;
+  tail.end = n;
+  std::fill(part_of_block_.begin() + tail_begin_, part_of_block_.end(),
+            num_parts() - 1);
 }
 
-void BlockQr::Reserve(size_t num_groups, size_t num_doubles) {
+void BlockQr::Reserve(size_t num_groups, size_t num_doubles, int p) {
   // Factorising adds about one group per block, of about half the input's
   // size in all (the rows carried on are at most the block's width).
-  groups_.reserve(num_groups + sizes_.size());
-  group_blocks_.reserve(3 * (num_groups + sizes_.size()));
-  data_.reserve(num_doubles + num_doubles / 2);
+  Part& part = parts_[p];
+  const size_t blocks = static_cast<size_t>(part.end - part.begin);
+  part.groups.reserve(num_groups + blocks);
+  part.group_blocks.reserve(3 * (num_groups + blocks));
+  part.data.reserve(num_doubles + num_doubles / 2);
 }
 
 void BlockQr::Clear() {
-  groups_.clear();
-  group_blocks_.clear();
-  data_.clear();
+  for (Part& part : parts_) {
+    part.groups.clear();
+    part.group_blocks.clear();
+    part.data.clear();
+    part.entries.clear();
+    part.r_data.clear();
+    part.has_input_marks = false;
+    part.to_tail.clear();
+    std::fill(part.tail_norm2.begin(), part.tail_norm2.end(), 0.0);
+  }
   std::fill(head_.begin(), head_.end(), -1);
   std::fill(tail_.begin(), tail_.end(), -1);
-  entry_begin_.clear();
-  entries_.clear();
-  r_data_.clear();
   z_.setZero();
   column_norm2_.setZero();
+  sealed_ = false;
   factorized_ = false;
-  has_input_marks_ = false;
+  has_sigma_ = false;
 }
 
-void BlockQr::Restart() {
-  if (!has_input_marks_) {
-    input_groups_ = groups_.size();
-    input_group_blocks_ = group_blocks_.size();
-    input_data_ = data_.size();
-    has_input_marks_ = true;
+void BlockQr::Seal() const {
+  if (sealed_) return;
+  // The segments' rows on the tail's columns, in segment order.
+  const int t = offsets_[tail_begin_];
+  for (int p = 0; p + 1 < num_parts(); ++p) {
+    std::vector<double>& norm2 = parts_[p].tail_norm2;
+    for (size_t c = 0; c < norm2.size(); ++c) {
+      column_norm2_[t + c] += norm2[c];
+      norm2[c] = 0.0;
+    }
+  }
+  input_first_.assign(num_parts() + 1, 0);
+  for (int p = 0; p < num_parts(); ++p) {
+    const Part& part = parts_[p];
+    input_first_[p + 1] =
+        input_first_[p] + static_cast<int>(part.has_input_marks
+                                               ? part.input_groups
+                                               : part.groups.size());
+  }
+  sealed_ = true;
+}
+
+void BlockQr::FinishRows() { Seal(); }
+
+void BlockQr::Restart(Part* part) {
+  if (!part->has_input_marks) {
+    part->input_groups = part->groups.size();
+    part->input_group_blocks = part->group_blocks.size();
+    part->input_data = part->data.size();
+    part->has_input_marks = true;
     return;
   }
-  groups_.resize(input_groups_);
-  group_blocks_.resize(input_group_blocks_);
-  data_.resize(input_data_);
-  std::fill(head_.begin(), head_.end(), -1);
-  std::fill(tail_.begin(), tail_.end(), -1);
-  for (size_t g = 0; g < groups_.size(); ++g) {
-    groups_[g].next = -1;
-    Push(static_cast<int>(g));
+  part->groups.resize(part->input_groups);
+  part->group_blocks.resize(part->input_group_blocks);
+  part->data.resize(part->input_data);
+  std::fill(head_.begin() + part->begin, head_.begin() + part->end, -1);
+  std::fill(tail_.begin() + part->begin, tail_.begin() + part->end, -1);
+  for (size_t g = 0; g < part->groups.size(); ++g) {
+    part->groups[g].next = -1;
+    Push(part, static_cast<int>(g));
   }
 }
 
-int BlockQr::NewGroup(const int* blocks, int num_blocks, int rows, int width) {
+int BlockQr::NewGroup(Part* part, const int* blocks, int num_blocks, int rows,
+                      int width) {
   Group g;
   g.rows = rows;
   g.width = width;
   g.num_blocks = num_blocks;
-  g.blocks_at = group_blocks_.size();
-  group_blocks_.insert(group_blocks_.end(), blocks, blocks + num_blocks);
-  g.data_at = data_.size();
-  data_.resize(data_.size() + static_cast<size_t>(rows) * (width + 1), 0.0);
-  groups_.push_back(g);
-  return static_cast<int>(groups_.size()) - 1;
+  g.blocks_at = part->group_blocks.size();
+  part->group_blocks.insert(part->group_blocks.end(), blocks,
+                            blocks + num_blocks);
+  g.data_at = part->data.size();
+  part->data.resize(part->data.size() + static_cast<size_t>(rows) * (width + 1),
+                    0.0);
+  part->groups.push_back(g);
+  return static_cast<int>(part->groups.size()) - 1;
 }
 
-void BlockQr::Push(int group) {
-  const int first = group_blocks_[groups_[group].blocks_at];
+void BlockQr::Push(Part* part, int group) {
+  const int first = part->group_blocks[part->groups[group].blocks_at];
   if (tail_[first] < 0) {
     head_[first] = group;
   } else {
-    groups_[tail_[first]].next = group;
+    part->groups[tail_[first]].next = group;
   }
   tail_[first] = group;
 }
 
 Eigen::Map<const Eigen::MatrixXd> BlockQr::EntryMatrix(int j, int e) const {
-  const Entry& entry = entries_[entry_begin_[j] + e];
-  return Eigen::Map<const Eigen::MatrixXd>(&r_data_[entry.data_at], sizes_[j],
-                                           sizes_[entry.block]);
+  const Entry& entry = EntryAt(j, e);
+  return Eigen::Map<const Eigen::MatrixXd>(
+      &parts_[part_of_block_[j]].r_data[entry.data_at], sizes_[j],
+      sizes_[entry.block]);
 }
 
 void BlockQr::AddRows(const std::vector<int>& blocks,
@@ -153,11 +213,20 @@ void BlockQr::AddRows(const std::vector<int>& blocks,
   std::sort(distinct, distinct + blocks.size());
   const int num_distinct = static_cast<int>(
       std::unique(distinct, distinct + blocks.size()) - distinct);
+  CHECK(!sealed_) << "rows added after FinishRows or a factorisation";
+  const int p = part_of_block_[distinct[0]];
+  Part* part = &parts_[p];
+  const bool in_segment = p + 1 < num_parts();
+  if (in_segment) {
+    CHECK(part_of_block_[distinct[num_distinct - 1]] == p ||
+          distinct[num_distinct - 1] >= tail_begin_)
+        << "a row group across two segments of the partition";
+  }
   int width = 0;
   for (int k = 0; k < num_distinct; ++k) width += sizes_[distinct[k]];
-  const int g = NewGroup(distinct, num_distinct, m, width);
-  groups_[g].tag = tag;
-  double* a = &data_[groups_[g].data_at];  // column-major, zeroed
+  const int g = NewGroup(part, distinct, num_distinct, m, width);
+  part->groups[g].tag = tag;
+  double* a = &part->data[part->groups[g].data_at];  // column-major, zeroed
   auto column_of = [&](int block) {
     int col = 0;
     for (int k = 0; distinct[k] != block; ++k) col += sizes_[distinct[k]];
@@ -174,47 +243,51 @@ void BlockQr::AddRows(const std::vector<int>& blocks,
     }
   }
   std::copy(r, r + m, a + static_cast<size_t>(width) * m);
+  const int t = offsets_[tail_begin_];
   for (int c = 0, k = 0; k < num_distinct; ++k) {
-    for (int e = 0; e < sizes_[distinct[k]]; ++e, ++c) {
+    const int b = distinct[k];
+    for (int e = 0; e < sizes_[b]; ++e, ++c) {
       double sum = 0.0;
       for (int i = 0; i < m; ++i)
         sum += a[static_cast<size_t>(c) * m + i] *
                a[static_cast<size_t>(c) * m + i];
-      column_norm2_[offsets_[distinct[k]] + e] += sum;
+      // A segment's rows on the tail: summed in segment order by Seal.
+      if (in_segment && b >= tail_begin_) {
+        part->tail_norm2[offsets_[b] + e - t] += sum;
+      } else {
+        column_norm2_[offsets_[b] + e] += sum;
+      }
     }
   }
-  Push(g);
+  Push(part, g);
 }
 
-bool BlockQr::Factorize(const double* damping, int* bad_block,
+bool BlockQr::Eliminate(Part* part, const double* damping, int* bad_block,
                         int* bad_component) {
-  CHECK(!has_input_marks_ || groups_.size() >= input_groups_)
-      << "rows added after a factorisation";
-  Restart();
-  const int n = num_blocks();
-  factorized_ = false;
-  entry_begin_.assign(n + 1, 0);
-  entries_.clear();
-  r_data_.clear();
-  z_.setZero();
+  part->entries.clear();
+  part->r_data.clear();
+  part->to_tail.clear();
+  z_.segment(offsets_[part->begin], offsets_[part->end] - offsets_[part->begin])
+      .setZero();
+  const bool is_segment = part != &parts_.back();
   std::vector<int> cols, col_offset;
   std::vector<double> work;
   Eigen::VectorXd norms;
-  for (int j = 0; j < n; ++j) {
-    entry_begin_[j] = static_cast<int>(entries_.size());
+  for (int j = part->begin; j < part->end; ++j) {
+    row_begin_[j] = row_end_[j] = static_cast<int>(part->entries.size());
     const int sj = sizes_[j];
     auto undetermined = [&](int component) {
-      if (bad_block != nullptr) *bad_block = j;
-      if (bad_component != nullptr) *bad_component = component;
+      *bad_block = j;
+      *bad_component = component;
       return false;
     };
     if (head_[j] < 0 && damping == nullptr) return undetermined(0);
     // The blocks these rows touch, and their column offsets in the stack.
     cols.assign(1, j);
     int rows = damping != nullptr ? sj : 0;
-    for (int g = head_[j]; g >= 0; g = groups_[g].next) {
-      const Group& group = groups_[g];
-      const int* b = &group_blocks_[group.blocks_at];
+    for (int g = head_[j]; g >= 0; g = part->groups[g].next) {
+      const Group& group = part->groups[g];
+      const int* b = &part->group_blocks[group.blocks_at];
       cols.insert(cols.end(), b, b + group.num_blocks);
       rows += group.rows;
     }
@@ -237,11 +310,11 @@ bool BlockQr::Factorize(const double* damping, int* bad_block,
       for (int c = 0; c < sj; ++c) at(c, c) = damping[offsets_[j] + c];
       row = sj;
     }
-    for (int g = head_[j]; g >= 0; g = groups_[g].next) {
-      const Group& group = groups_[g];
+    for (int g = head_[j]; g >= 0; g = part->groups[g].next) {
+      const Group& group = part->groups[g];
       const int m = group.rows;
-      const double* d = &data_[group.data_at];
-      const int* b = &group_blocks_[group.blocks_at];
+      const double* d = &part->data[group.data_at];
+      const int* b = &part->group_blocks[group.blocks_at];
       int c = 0;
       for (int k = 0, gc = 0; k < group.num_blocks; ++k) {
         while (cols[c] != b[k]) ++c;  // both ascending
@@ -287,26 +360,27 @@ bool BlockQr::Factorize(const double* damping, int* bad_block,
       const int s = sizes_[cols[c]];
       Entry e;
       e.block = cols[c];
-      e.data_at = r_data_.size();
-      r_data_.resize(r_data_.size() + static_cast<size_t>(sj) * s);
-      double* out = &r_data_[e.data_at];
+      e.data_at = part->r_data.size();
+      part->r_data.resize(part->r_data.size() + static_cast<size_t>(sj) * s);
+      double* out = &part->r_data[e.data_at];
       for (int k = 0; k < s; ++k) {
         for (int i = 0; i < sj; ++i) {
           out[static_cast<size_t>(k) * sj + i] =
               c == 0 && i > k ? 0.0 : at(i, col_offset[c] + k);
         }
       }
-      entries_.push_back(e);
+      part->entries.push_back(e);
     }
+    row_end_[j] = static_cast<int>(part->entries.size());
     for (int i = 0; i < sj; ++i) z_[offsets_[j] + i] = at(i, width);
     // What remains touches only the later blocks: rows sj .. sj + keep - 1
     // of the columns after block j, upper triangular.
     const int keep = std::min(rows, width) - sj;
     if (cols.size() > 1 && keep > 0) {
       const int rest = width - sj;
-      const int g = NewGroup(cols.data() + 1, static_cast<int>(cols.size()) - 1,
-                             keep, rest);
-      double* out = &data_[groups_[g].data_at];  // zeroed
+      const int g = NewGroup(part, cols.data() + 1,
+                             static_cast<int>(cols.size()) - 1, keep, rest);
+      double* out = &part->data[part->groups[g].data_at];  // zeroed
       for (int k = 0; k < rest; ++k) {
         for (int i = 0; i <= std::min(k, keep - 1); ++i) {
           out[static_cast<size_t>(k) * keep + i] = at(sj + i, sj + k);
@@ -315,10 +389,58 @@ bool BlockQr::Factorize(const double* damping, int* bad_block,
       for (int i = 0; i < keep; ++i) {
         out[static_cast<size_t>(rest) * keep + i] = at(sj + i, width);
       }
-      Push(g);
+      // A segment's rows on the tail: its reduced system, stacked in
+      // segment order once every segment is done.
+      if (is_segment && cols[1] >= part->end) {
+        part->to_tail.push_back(g);
+      } else {
+        Push(part, g);
+      }
     }
   }
-  entry_begin_[n] = static_cast<int>(entries_.size());
+  return true;
+}
+
+bool BlockQr::Factorize(const double* damping, int* bad_block,
+                        int* bad_component) {
+  Seal();
+  factorized_ = false;
+  has_sigma_ = false;
+  const int segments = num_parts() - 1;
+  std::vector<int> bad(segments, -1), component(segments, 0);
+  ParallelFor(num_threads_, segments, [&](int s) {
+    Restart(&parts_[s]);
+    if (!Eliminate(&parts_[s], damping, &bad[s], &component[s])) {
+      CHECK_GE(bad[s], 0);
+    }
+  });
+  // The first block that failed, in block order, as one pass would find.
+  for (int s = 0; s < segments; ++s) {
+    if (bad[s] < 0) continue;
+    if (bad_block != nullptr) *bad_block = bad[s];
+    if (bad_component != nullptr) *bad_component = component[s];
+    return false;
+  }
+  Part* tail = &parts_.back();
+  Restart(tail);
+  for (int s = 0; s < segments; ++s) {
+    const Part& from = parts_[s];
+    for (int g : from.to_tail) {
+      const Group& group = from.groups[g];
+      const int copy = NewGroup(tail, &from.group_blocks[group.blocks_at],
+                                group.num_blocks, group.rows, group.width);
+      std::copy_n(&from.data[group.data_at],
+                  static_cast<size_t>(group.rows) * (group.width + 1),
+                  &tail->data[tail->groups[copy].data_at]);
+      Push(tail, copy);
+    }
+  }
+  int tail_bad = -1, tail_component = 0;
+  if (!Eliminate(tail, damping, &tail_bad, &tail_component)) {
+    if (bad_block != nullptr) *bad_block = tail_bad;
+    if (bad_component != nullptr) *bad_component = tail_component;
+    return false;
+  }
   factorized_ = true;
   return true;
 }
@@ -328,42 +450,70 @@ double BlockQr::SquaredZ() const {
   return z_.squaredNorm();
 }
 
-Eigen::VectorXd BlockQr::Step() const {
-  CHECK(factorized_);
-  Eigen::VectorXd dx = Eigen::VectorXd::Zero(dim());
-  const int max_size =
-      sizes_.empty() ? 0 : *std::max_element(sizes_.begin(), sizes_.end());
+void BlockQr::BackSubstitute(const Part& part, Eigen::VectorXd* dx) const {
+  int max_size = 0;
+  for (int j = part.begin; j < part.end; ++j)
+    max_size = std::max(max_size, sizes_[j]);
   Eigen::VectorXd rhs(max_size);
-  for (int j = num_blocks() - 1; j >= 0; --j) {
+  for (int j = part.end - 1; j >= part.begin; --j) {
     const int sj = sizes_[j];
     auto h = rhs.head(sj);
     h = -z_.segment(offsets_[j], sj);
-    const int num_entries = entry_begin_[j + 1] - entry_begin_[j];
-    for (int e = 1; e < num_entries; ++e) {
-      const int i = entries_[entry_begin_[j] + e].block;
-      h.noalias() -= EntryMatrix(j, e) * dx.segment(offsets_[i], sizes_[i]);
+    for (int e = 1; e < RowEntries(j); ++e) {
+      const int i = EntryAt(j, e).block;
+      h.noalias() -= EntryMatrix(j, e) * dx->segment(offsets_[i], sizes_[i]);
     }
     EntryMatrix(j, 0).triangularView<Eigen::Upper>().solveInPlace(h);
-    dx.segment(offsets_[j], sj) = h;
+    dx->segment(offsets_[j], sj) = h;
   }
+}
+
+Eigen::VectorXd BlockQr::Step() const {
+  CHECK(factorized_);
+  Eigen::VectorXd dx = Eigen::VectorXd::Zero(dim());
+  BackSubstitute(parts_.back(), &dx);
+  ParallelFor(num_threads_, num_parts() - 1,
+              [&](int s) { BackSubstitute(parts_[s], &dx); });
   return dx;
 }
 
 int BlockQr::num_input_groups() const {
-  return static_cast<int>(has_input_marks_ ? input_groups_ : groups_.size());
+  Seal();
+  return input_first_.back();
+}
+
+void BlockQr::InputGroupRange(int p, int* first, int* end) const {
+  Seal();
+  *first = input_first_[p];
+  *end = input_first_[p + 1];
+}
+
+int BlockQr::input_tag(int group) const {
+  Seal();
+  const int p = static_cast<int>(std::upper_bound(input_first_.begin(),
+                                                  input_first_.end(), group) -
+                                 input_first_.begin()) -
+                1;
+  return parts_[p].groups[group - input_first_[p]].tag;
 }
 
 void BlockQr::InputRows(int group, const Eigen::VectorXd& dx,
                         Eigen::VectorXd* r, Eigen::VectorXd* j_dx) const {
-  const Group& g = groups_[group];
+  Seal();
+  const int p = static_cast<int>(std::upper_bound(input_first_.begin(),
+                                                  input_first_.end(), group) -
+                                 input_first_.begin()) -
+                1;
+  const Part& part = parts_[p];
+  const Group& g = part.groups[group - input_first_[p]];
   const int m = g.rows;
-  const double* d = &data_[g.data_at];
+  const double* d = &part.data[g.data_at];
   r->resize(m);
   j_dx->setZero(m);
   for (int i = 0; i < m; ++i) (*r)[i] = d[static_cast<size_t>(g.width) * m + i];
   int c = 0;
   for (int k = 0; k < g.num_blocks; ++k) {
-    const int b = group_blocks_[g.blocks_at + k];
+    const int b = part.group_blocks[g.blocks_at + k];
     for (int e = 0; e < sizes_[b]; ++e, ++c) {
       const double v = dx[offsets_[b] + e];
       if (v == 0.0) continue;
@@ -376,22 +526,25 @@ void BlockQr::InputRows(int group, const Eigen::VectorXd& dx,
 
 Eigen::VectorXd BlockQr::TransposeTimes(
     const std::vector<Eigen::VectorXd>& w_by_group) const {
+  Seal();
   Eigen::VectorXd out = Eigen::VectorXd::Zero(dim());
-  const int groups = num_input_groups();
-  for (int group = 0; group < groups; ++group) {
-    const Group& g = groups_[group];
-    const Eigen::VectorXd& w = w_by_group[group];
-    if (w.size() == 0) continue;
-    const int m = g.rows;
-    const double* d = &data_[g.data_at];
-    int c = 0;
-    for (int k = 0; k < g.num_blocks; ++k) {
-      const int b = group_blocks_[g.blocks_at + k];
-      for (int e = 0; e < sizes_[b]; ++e, ++c) {
-        double sum = 0.0;
-        for (int i = 0; i < m; ++i)
-          sum += d[static_cast<size_t>(c) * m + i] * w[i];
-        out[offsets_[b] + e] += sum;
+  for (int p = 0; p < num_parts(); ++p) {
+    const Part& part = parts_[p];
+    for (int group = input_first_[p]; group < input_first_[p + 1]; ++group) {
+      const Group& g = part.groups[group - input_first_[p]];
+      const Eigen::VectorXd& w = w_by_group[group];
+      if (w.size() == 0) continue;
+      const int m = g.rows;
+      const double* d = &part.data[g.data_at];
+      int c = 0;
+      for (int k = 0; k < g.num_blocks; ++k) {
+        const int b = part.group_blocks[g.blocks_at + k];
+        for (int e = 0; e < sizes_[b]; ++e, ++c) {
+          double sum = 0.0;
+          for (int i = 0; i < m; ++i)
+            sum += d[static_cast<size_t>(c) * m + i] * w[i];
+          out[offsets_[b] + e] += sum;
+        }
       }
     }
   }
@@ -408,9 +561,8 @@ Eigen::VectorXd BlockQr::SolveNormal(const Eigen::VectorXd& b) const {
     auto yj = y.segment(offsets_[j], sj);
     EntryMatrix(j, 0).transpose().triangularView<Eigen::Lower>().solveInPlace(
         yj);
-    const int num_entries = entry_begin_[j + 1] - entry_begin_[j];
-    for (int e = 1; e < num_entries; ++e) {
-      const int i = entries_[entry_begin_[j] + e].block;
+    for (int e = 1; e < RowEntries(j); ++e) {
+      const int i = EntryAt(j, e).block;
       y.segment(offsets_[i], sizes_[i]).noalias() -=
           EntryMatrix(j, e).transpose() * yj;
     }
@@ -420,9 +572,8 @@ Eigen::VectorXd BlockQr::SolveNormal(const Eigen::VectorXd& b) const {
   for (int j = num_blocks() - 1; j >= 0; --j) {
     const int sj = sizes_[j];
     Eigen::VectorXd h = y.segment(offsets_[j], sj);
-    const int num_entries = entry_begin_[j + 1] - entry_begin_[j];
-    for (int e = 1; e < num_entries; ++e) {
-      const int i = entries_[entry_begin_[j] + e].block;
+    for (int e = 1; e < RowEntries(j); ++e) {
+      const int i = EntryAt(j, e).block;
       h.noalias() -= EntryMatrix(j, e) * x.segment(offsets_[i], sizes_[i]);
     }
     EntryMatrix(j, 0).triangularView<Eigen::Upper>().solveInPlace(h);
@@ -452,36 +603,35 @@ void MultiplyAdd(int rows, int cols, int inner, double sign, const double* a,
 
 }  // namespace
 
-void BlockQr::MarginalCovariances(std::vector<Eigen::MatrixXd>* covs) const {
-  CHECK(factorized_);
-  const int n = num_blocks();
+void BlockQr::SelectedInverse(Part* part,
+                              std::vector<Eigen::MatrixXd>* covs) const {
   // Sigma on R's pattern: the entry of block row j for block i holds
   // Sigma_ji (size_j x size_i, column-major), where R's entry holds R_ji.
-  std::vector<double>& sigma = sigma_;
-  sigma.resize(r_data_.size());
+  part->sigma.resize(part->r_data.size());
   auto sigma_at = [&](int j, int e) {
-    return &sigma[entries_[entry_begin_[j] + e].data_at];
+    return &parts_[part_of_block_[j]].sigma[EntryAt(j, e).data_at];
   };
   auto r_at = [&](int j, int e) {
-    return &r_data_[entries_[entry_begin_[j] + e].data_at];
+    return &parts_[part_of_block_[j]].r_data[EntryAt(j, e).data_at];
   };
   // The entry of block row k for block i (i >= k).
   auto find = [&](int k, int i) {
-    for (int e = 0; e < entry_begin_[k + 1] - entry_begin_[k]; ++e) {
-      if (entries_[entry_begin_[k] + e].block == i) return e;
+    for (int e = 0; e < RowEntries(k); ++e) {
+      if (EntryAt(k, e).block == i) return e;
     }
     LOG(FATAL) << "selected inverse: block (" << k << ", " << i
                << ") is outside the pattern";
     return -1;
   };
-  const int max_size =
-      sizes_.empty() ? 0 : *std::max_element(sizes_.begin(), sizes_.end());
+  int max_size = 0;
+  for (int j = part->begin; j < part->end; ++j)
+    max_size = std::max(max_size, sizes_[j]);
   std::vector<double> w(static_cast<size_t>(max_size) * max_size),
       acc(static_cast<size_t>(max_size) * max_size),
       wt(static_cast<size_t>(max_size) * max_size);
-  for (int j = n - 1; j >= 0; --j) {
+  for (int j = part->end - 1; j >= part->begin; --j) {
     const int sj = sizes_[j];
-    const int num_entries = entry_begin_[j + 1] - entry_begin_[j];
+    const int num_entries = RowEntries(j);
     // W = R_jj^-1, upper triangular, by back substitution column by column.
     const double* rjj = r_at(j, 0);
     std::fill(w.begin(), w.begin() + static_cast<size_t>(sj) * sj, 0.0);
@@ -496,11 +646,11 @@ void BlockQr::MarginalCovariances(std::vector<Eigen::MatrixXd>* covs) const {
     }
     // Sigma_ji = -W sum_k R_jk Sigma_ki, i in N(j).
     for (int a = 1; a < num_entries; ++a) {
-      const int i = entries_[entry_begin_[j] + a].block;
+      const int i = EntryAt(j, a).block;
       const int si = sizes_[i];
       std::fill(acc.begin(), acc.begin() + static_cast<size_t>(sj) * si, 0.0);
       for (int b = 1; b < num_entries; ++b) {
-        const int k = entries_[entry_begin_[j] + b].block;
+        const int k = EntryAt(j, b).block;
         const int sk = sizes_[k];
         if (k <= i) {
           MultiplyAdd(sj, si, sk, 1.0, r_at(j, b), sigma_at(k, find(k, i)),
@@ -522,7 +672,7 @@ void BlockQr::MarginalCovariances(std::vector<Eigen::MatrixXd>* covs) const {
       }
     }
     for (int b = 1; b < num_entries; ++b) {
-      const int k = entries_[entry_begin_[j] + b].block;
+      const int k = EntryAt(j, b).block;
       MultiplyAdd(sj, sj, sizes_[k], -1.0, r_at(j, b), sigma_at(j, b), true,
                   acc.data());
     }
@@ -536,19 +686,27 @@ void BlockQr::MarginalCovariances(std::vector<Eigen::MatrixXd>* covs) const {
                    wt[static_cast<size_t>(i) * sj + c]);
       }
     }
+    (*covs)[j] = Eigen::Map<const Eigen::MatrixXd>(sjj, sj, sj);
   }
-  covs->resize(n);
-  for (int j = 0; j < n; ++j) {
-    (*covs)[j] =
-        Eigen::Map<const Eigen::MatrixXd>(sigma_at(j, 0), sizes_[j], sizes_[j]);
-  }
+}
+
+void BlockQr::MarginalCovariances(std::vector<Eigen::MatrixXd>* covs) const {
+  CHECK(factorized_);
+  covs->resize(num_blocks());
+  // The tail first (every segment's Sigma needs the tail's), then the
+  // segments, each on its own.
+  SelectedInverse(&parts_.back(), covs);
+  ParallelFor(num_threads_, num_parts() - 1,
+              [&](int s) { SelectedInverse(&parts_[s], covs); });
+  has_sigma_ = true;
 }
 
 const double* BlockQr::CovarianceBlock(int j, int i) const {
   CHECK(factorized_);
-  if (sigma_.size() != r_data_.size() || j > i) return nullptr;
-  for (int e = entry_begin_[j]; e < entry_begin_[j + 1]; ++e) {
-    if (entries_[e].block == i) return &sigma_[entries_[e].data_at];
+  if (!has_sigma_ || j > i) return nullptr;
+  const Part& part = parts_[part_of_block_[j]];
+  for (int e = 0; e < RowEntries(j); ++e) {
+    if (EntryAt(j, e).block == i) return &part.sigma[EntryAt(j, e).data_at];
   }
   return nullptr;
 }

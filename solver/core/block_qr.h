@@ -21,6 +21,19 @@
 // by appending the rows of D to each block's stack. The rows added stay, so
 // the same linearisation is factorised again with another damping (a
 // rejected trust-region step costs a factorisation, not a linearisation).
+//
+// Partitioned elimination (BlockPartition). When the blocks fall into
+// segments, each of which its rows tie only to itself and to a tail of
+// shared blocks after all segments (a log's states, and the calibration
+// every log shares), each segment is eliminated on its own, on its own
+// thread, and its storage is its own: what it leaves on the tail blocks is
+// one small row group, the log's reduced system (its Schur complement onto
+// the shared blocks, in square-root form). Those are then stacked in segment
+// order under the tail's own rows and the tail eliminated last. The order
+// of every stack is the one a single pass over the blocks would make, so
+// the factorisation is the same, bit for bit, at every thread count and as
+// without the partition; the back substitution and the selected inverse run
+// tail first, then the segments in parallel.
 
 #ifndef FGS_SOLVER_CORE_BLOCK_QR_H_
 #define FGS_SOLVER_CORE_BLOCK_QR_H_
@@ -34,19 +47,35 @@
 
 namespace fgs {
 
+// Segments [segment_begin[s], segment_begin[s + 1]) (the last ending at
+// tail_begin) and the tail [tail_begin, n). Every row group's blocks lie in
+// one segment and the tail, or in the tail alone. The default: one segment
+// of every block, no tail.
+struct BlockPartition {
+  std::vector<int> segment_begin;  // ascending, from 0; empty: {0}
+  int tail_begin = -1;             // -1: n (no tail)
+  int num_threads = 1;
+};
+
 class BlockQr {
  public:
-  explicit BlockQr(std::vector<int> block_sizes);
+  explicit BlockQr(std::vector<int> block_sizes,
+                   BlockPartition partition = BlockPartition());
 
   int num_blocks() const { return static_cast<int>(sizes_.size()); }
   int dim() const { return offsets_.back(); }
   int offset(int i) const { return offsets_[i]; }
   int block_size(int i) const { return sizes_[i]; }
+  int num_threads() const { return num_threads_; }
+  // The parts: the segments, then the tail (the last part, maybe empty).
+  int num_parts() const { return static_cast<int>(parts_.size()); }
+  int part_of_block(int i) const { return part_of_block_[i]; }
 
   // Makes room for num_groups AddRows calls totalling about num_doubles
-  // values (m x (width + 1) each), and for what factorising carries on, so
-  // that the buffers are not regrown and copied (an optional hint).
-  void Reserve(size_t num_groups, size_t num_doubles);
+  // values (m x (width + 1) each) in a part, and for what factorising
+  // carries on, so that the buffers are not regrown and copied (an optional
+  // hint).
+  void Reserve(size_t num_groups, size_t num_doubles, int part = 0);
 
   // Empties the rows and the factorisation, keeping every buffer's capacity,
   // for another linearisation over the same blocks (no fresh memory, and so
@@ -55,10 +84,15 @@ class BlockQr {
 
   // Adds m rows r + sum_k J_k dx_{blocks[k]}; jacobians[k] is m x
   // size(blocks[k]), row-major. Blocks may come in any order. tag (e.g. the
-  // residual's index) names the rows for InputRows.
+  // residual's index) names the rows for InputRows. Calls for different
+  // parts (the part of the rows' first block) may run on different threads
+  // at once; FinishRows then ends the adding.
   void AddRows(const std::vector<int>& blocks,
                const std::vector<const double*>& jacobians, const double* r,
                int m, int tag = -1);
+  // Ends a round of AddRows (the readers below call it if need be, but not
+  // safely from several threads at once).
+  void FinishRows();
 
   // Factorises the rows added, with the damping rows diag(damping) (dim()
   // values; null: none). May be called again, with another damping. Fails,
@@ -75,12 +109,17 @@ class BlockQr {
   // g^T H^-1 g: the gradient in the posterior's own scale.
   double SquaredZ() const;
   // The squared norm of each column of J over the rows added.
-  const Eigen::VectorXd& ColumnNorms2() const { return column_norm2_; }
+  const Eigen::VectorXd& ColumnNorms2() const {
+    Seal();
+    return column_norm2_;
+  }
 
-  // The rows added, group by group in the order they came: their tag, r,
-  // and J dx for a dx over every block.
+  // The rows added, group by group, part by part and within a part in the
+  // order they came: their tag, r, and J dx for a dx over every block.
   int num_input_groups() const;
-  int input_tag(int group) const { return groups_[group].tag; }
+  // The groups of part p: first .. end - 1.
+  void InputGroupRange(int p, int* first, int* end) const;
+  int input_tag(int group) const;
   void InputRows(int group, const Eigen::VectorXd& dx, Eigen::VectorXd* r,
                  Eigen::VectorXd* j_dx) const;
   // J^T w for w given group by group (w[group] has its rows).
@@ -105,58 +144,89 @@ class BlockQr {
 
  private:
   // A group of rows over a few blocks: [J r] column-major, rows x (width + 1),
-  // the columns of its blocks in ascending block order, in data_.
+  // the columns of its blocks in ascending block order, in its part's data.
   struct Group {
     int rows = 0;
     int width = 0;
     int num_blocks = 0;
     int next = -1;  // the next pending group of the same first block
     int tag = -1;
-    size_t blocks_at = 0;  // in group_blocks_
-    size_t data_at = 0;    // in data_
+    size_t blocks_at = 0;  // in group_blocks
+    size_t data_at = 0;    // in data
   };
   // One block of R's block row j: R_ji, size_j x size_i column-major.
   struct Entry {
     int block = 0;
-    size_t data_at = 0;  // in r_data_
+    size_t data_at = 0;  // in r_data
+  };
+  // A part's own storage: its row groups (the rows added, then what its
+  // factorisations made) and its blocks' rows of R.
+  struct Part {
+    int begin = 0, end = 0;  // its blocks
+    std::vector<Group> groups;
+    std::vector<int> group_blocks;
+    std::vector<double> data;
+    std::vector<Entry> entries;
+    std::vector<double> r_data;
+    // The groups and values the rows added occupy (the rest a factorisation
+    // made), once a factorisation has run.
+    size_t input_groups = 0;
+    size_t input_group_blocks = 0;
+    size_t input_data = 0;
+    bool has_input_marks = false;
+    // A segment's: the groups its elimination left on the tail, and its
+    // rows' squared column norms over the tail's columns.
+    std::vector<int> to_tail;
+    std::vector<double> tail_norm2;
+    // MarginalCovariances' Sigma on the part's rows of R.
+    std::vector<double> sigma;
   };
   // Appends a group over blocks (ascending, given) with its data.
-  int NewGroup(const int* blocks, int num_blocks, int rows, int width);
-  void Push(int group);
+  int NewGroup(Part* part, const int* blocks, int num_blocks, int rows,
+               int width);
+  void Push(Part* part, int group);
   // Puts the rows added back in the pending lists, dropping what an earlier
   // factorisation made.
-  void Restart();
+  void Restart(Part* part);
+  // Eliminates the part's blocks; false, naming the block, if one is not
+  // determined.
+  bool Eliminate(Part* part, const double* damping, int* bad_block,
+                 int* bad_component);
+  // Back substitution and the selected inverse over one part's blocks.
+  void BackSubstitute(const Part& part, Eigen::VectorXd* dx) const;
+  void SelectedInverse(Part* part, std::vector<Eigen::MatrixXd>* covs) const;
   Eigen::Map<const Eigen::MatrixXd> EntryMatrix(int j, int e) const;
+  const Entry& EntryAt(int j, int e) const {
+    return parts_[part_of_block_[j]].entries[row_begin_[j] + e];
+  }
+  int RowEntries(int j) const { return row_end_[j] - row_begin_[j]; }
+  void Seal() const;
 
   std::vector<int> sizes_;
   std::vector<int> offsets_;
-  // Pending row groups, by first block: a list through Group::next, kept in
-  // the order the groups came.
-  std::vector<Group> groups_;
-  std::vector<int> group_blocks_;
-  std::vector<double> data_;
+  int num_threads_ = 1;
+  int tail_begin_ = 0;
+  std::vector<int> part_of_block_;
+  // mutable: the selected inverse's Sigma, and sealing (FinishRows, done by
+  // the first reader if the adder did not).
+  mutable std::vector<Part> parts_;
+  // Pending row groups, by first block (indices into the block's part): a
+  // list through Group::next, kept in the order the groups came.
   std::vector<int> head_, tail_;
-  // Block row j of R: entries entry_begin_[j] .. entry_begin_[j + 1] - 1,
+  // Block row j of R: its part's entries row_begin_[j] .. row_end_[j] - 1,
   // (j, R_jj upper triangular) first, then (i, R_ji) for i > j ascending;
   // z_j at offset(j) in z_.
-  std::vector<int> entry_begin_;
-  std::vector<Entry> entries_;
-  std::vector<double> r_data_;
+  std::vector<int> row_begin_, row_end_;
   Eigen::VectorXd z_;
   // Squared norm of every column of J over all rows added: the scale against
   // which a diagonal of R that cancellation has left at rounding level (a
   // block seen only in a fixed combination with an earlier one) is judged.
-  Eigen::VectorXd column_norm2_;
+  mutable Eigen::VectorXd column_norm2_;
+  // The first input group of each part, and the total (after sealing).
+  mutable std::vector<int> input_first_;
+  mutable bool sealed_ = false;
   bool factorized_ = false;
-  // The groups and values the rows added occupy (the rest a factorisation
-  // made), once a factorisation has run.
-  size_t input_groups_ = 0;
-  size_t input_group_blocks_ = 0;
-  size_t input_data_ = 0;
-  bool has_input_marks_ = false;
-  // MarginalCovariances' working copy of Sigma on R's pattern, kept for the
-  // next call.
-  mutable std::vector<double> sigma_;
+  mutable bool has_sigma_ = false;
 };
 
 }  // namespace fgs

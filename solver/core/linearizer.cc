@@ -1,14 +1,18 @@
 #include "solver/core/linearizer.h"
 
+#include <algorithm>
+#include <climits>
 #include <cmath>
 
 #include "factors/angles.h"
 #include "glog/logging.h"
+#include "solver/core/parallel_for.h"
 #include "solver/core/robust_loss.h"
 
 namespace fgs {
 
-Ordering::Ordering(const LeastSquares& problem, std::vector<int> blocks)
+Ordering::Ordering(const LeastSquares& problem, std::vector<int> blocks,
+                   int num_threads)
     : blocks_(std::move(blocks)),
       position_(problem.num_parameter_blocks(), -1) {
   offsets_.assign(1, 0);
@@ -20,12 +24,85 @@ Ordering::Ordering(const LeastSquares& problem, std::vector<int> blocks)
     sizes_.push_back(b.TangentSize());
     offsets_.push_back(offsets_.back() + sizes_.back());
   }
+  // The tail: the constant biases and scales at the end.
+  const int n = static_cast<int>(blocks_.size());
+  auto is_shared = [&](int i) {
+    const BlockKind kind = problem.parameter(blocks_[i]).kind;
+    return kind == BlockKind::kBias || kind == BlockKind::kScale;
+  };
+  int tail = n;
+  while (tail > 0 && is_shared(tail - 1)) --tail;
+  if (tail == 0) tail = n;  // nothing else: one segment
+  // The segments: the runs of one log's blocks, ...
+  std::vector<int> begins(1, 0), segment_of(n, 0);
+  for (int i = 1; i < tail; ++i) {
+    if (problem.parameter(blocks_[i]).source !=
+        problem.parameter(blocks_[i - 1]).source) {
+      begins.push_back(i);
+    }
+    segment_of[i] = static_cast<int>(begins.size()) - 1;
+  }
+  // ... joined where a residual spans two.
+  auto span = [&](int r, int* lo, int* hi) {
+    *lo = INT_MAX;
+    *hi = -1;
+    for (int k = 0; k < problem.num_blocks(r); ++k) {
+      const int pos = position_[problem.blocks(r)[k]];
+      if (pos < 0) continue;
+      *lo = std::min(*lo, pos);
+      *hi = std::max(*hi, pos);
+    }
+  };
+  std::vector<char> join(begins.size(), 0);
+  for (int r = 0; r < problem.num_residual_blocks(); ++r) {
+    int lo = INT_MAX, hi = -1;  // over the segments' blocks
+    for (int k = 0; k < problem.num_blocks(r); ++k) {
+      const int pos = position_[problem.blocks(r)[k]];
+      if (pos < 0 || pos >= tail) continue;
+      lo = std::min(lo, segment_of[pos]);
+      hi = std::max(hi, segment_of[pos]);
+    }
+    for (int s = lo; s < hi; ++s) join[s] = 1;
+  }
+  partition_.segment_begin.assign(1, 0);
+  for (size_t s = 1; s < begins.size(); ++s) {
+    if (!join[s - 1]) partition_.segment_begin.push_back(begins[s]);
+  }
+  partition_.tail_begin = tail;
+  partition_.num_threads = std::max(1, num_threads);
+  // Each residual in the part of its first ordered block.
+  std::vector<int> part_of(n, num_parts() - 1);
+  for (int s = 0, i = 0; s + 1 < num_parts(); ++s) {
+    const int end =
+        s + 2 < num_parts() ? partition_.segment_begin[s + 1] : tail;
+    for (; i < end; ++i) part_of[i] = s;
+  }
+  part_residuals_.assign(num_parts(), {});
+  for (int r = 0; r < problem.num_residual_blocks(); ++r) {
+    int lo = 0, hi = 0;
+    span(r, &lo, &hi);
+    part_residuals_[hi < 0 ? 0 : part_of[lo]].push_back(r);
+  }
 }
 
-EvaluationFault EvaluateCost(const LeastSquares& problem, double* cost) {
+namespace {
+
+// The first fault of several parts', in residual order.
+EvaluationFault FirstFault(const std::vector<EvaluationFault>& faults) {
+  EvaluationFault first;
+  for (const EvaluationFault& f : faults) {
+    if (f.failed() && (!first.failed() || f.residual < first.residual)) {
+      first = f;
+    }
+  }
+  return first;
+}
+
+EvaluationFault EvaluatePart(const LeastSquares& problem,
+                             const std::vector<int>& residuals, double* cost) {
   std::vector<double> r;
   *cost = 0.0;
-  for (int i = 0; i < problem.num_residual_blocks(); ++i) {
+  for (int i : residuals) {
     const ResidualBlock& res = problem.residual(i);
     if (!res.active) continue;
     r.resize(res.cost->num_residuals());
@@ -39,12 +116,15 @@ EvaluationFault EvaluateCost(const LeastSquares& problem, double* cost) {
   return {};
 }
 
-EvaluationFault Linearize(const LeastSquares& problem, const Ordering& ordering,
-                          BlockQr* qr, double* cost,
-                          const std::vector<double>* weights) {
+// Linearize over one part's residuals.
+EvaluationFault LinearizePart(const LeastSquares& problem,
+                              const Ordering& ordering,
+                              const std::vector<int>& residuals, int part,
+                              BlockQr* qr, double* cost,
+                              const std::vector<double>* weights) {
   *cost = 0.0;
   size_t values = 0;
-  for (int i = 0; i < problem.num_residual_blocks(); ++i) {
+  for (int i : residuals) {
     const ResidualBlock& res = problem.residual(i);
     if (!res.active) continue;
     int width = 1;
@@ -53,14 +133,14 @@ EvaluationFault Linearize(const LeastSquares& problem, const Ordering& ordering,
     }
     values += static_cast<size_t>(res.cost->num_residuals()) * width;
   }
-  qr->Reserve(problem.num_residual_blocks(), values);
+  qr->Reserve(residuals.size(), values, part);
   // Buffers reused across residuals: the full Jacobians as Ceres writes
   // them (row-major), and the free columns of those with fixed components.
   std::vector<double> r, jac, reduced;
   std::vector<double*> jac_ptr;
   std::vector<int> which, cols;
   std::vector<const double*> used;
-  for (int i = 0; i < problem.num_residual_blocks(); ++i) {
+  for (int i : residuals) {
     const ResidualBlock& res = problem.residual(i);
     if (!res.active) continue;
     const int m = res.cost->num_residuals();
@@ -136,30 +216,81 @@ EvaluationFault Linearize(const LeastSquares& problem, const Ordering& ordering,
   return {};
 }
 
+}  // namespace
+
+EvaluationFault EvaluateCost(const LeastSquares& problem, double* cost) {
+  std::vector<int> all(problem.num_residual_blocks());
+  for (size_t i = 0; i < all.size(); ++i) all[i] = static_cast<int>(i);
+  return EvaluatePart(problem, all, cost);
+}
+
+EvaluationFault EvaluateCost(const LeastSquares& problem,
+                             const Ordering& ordering, double* cost) {
+  const int parts = ordering.num_parts();
+  std::vector<double> costs(parts, 0.0);
+  std::vector<EvaluationFault> faults(parts);
+  ParallelFor(ordering.partition().num_threads, parts, [&](int p) {
+    faults[p] = EvaluatePart(problem, ordering.part_residuals(p), &costs[p]);
+  });
+  *cost = 0.0;
+  for (double c : costs) *cost += c;
+  return FirstFault(faults);
+}
+
+EvaluationFault Linearize(const LeastSquares& problem, const Ordering& ordering,
+                          BlockQr* qr, double* cost,
+                          const std::vector<double>* weights) {
+  const int parts = ordering.num_parts();
+  CHECK_EQ(parts, qr->num_parts()) << "a BlockQr of another partition";
+  std::vector<double> costs(parts, 0.0);
+  std::vector<EvaluationFault> faults(parts);
+  ParallelFor(qr->num_threads(), parts, [&](int p) {
+    faults[p] = LinearizePart(problem, ordering, ordering.part_residuals(p), p,
+                              qr, &costs[p], weights);
+  });
+  qr->FinishRows();
+  *cost = 0.0;
+  for (double c : costs) *cost += c;
+  return FirstFault(faults);
+}
+
 bool CurvatureAlong(const LeastSquares& problem, const Ordering& ordering,
                     const BlockQr& qr, const Eigen::VectorXd& v, double* slope,
                     double* gauss_newton, double* second) {
   constexpr double h = 0.1;
-  *slope = *gauss_newton = *second = 0.0;
   const std::vector<double> saved = SaveValues(problem, ordering);
   ApplyStep(h * v, problem, ordering);
-  Eigen::VectorXd r0, jv, r1;
-  bool ok = true;
-  for (int g = 0; g < qr.num_input_groups(); ++g) {
-    qr.InputRows(g, v, &r0, &jv);
-    *slope += r0.dot(jv);
-    *gauss_newton += jv.squaredNorm();
-    const int i = qr.input_tag(g);
-    if (i < 0 || problem.residual(i).loss != nullptr) continue;
-    r1.resize(r0.size());
-    if (!problem.Evaluate(i, r1.data(), nullptr)) {
-      ok = false;
-      break;
+  const int parts = qr.num_parts();
+  std::vector<Eigen::Vector3d> sums(parts, Eigen::Vector3d::Zero());
+  std::vector<char> ok(parts, 1);
+  ParallelFor(qr.num_threads(), parts, [&](int p) {
+    Eigen::VectorXd r0, jv, r1;
+    Eigen::Vector3d& sum = sums[p];
+    int first = 0, end = 0;
+    qr.InputGroupRange(p, &first, &end);
+    for (int g = first; g < end; ++g) {
+      qr.InputRows(g, v, &r0, &jv);
+      sum[0] += r0.dot(jv);
+      sum[1] += jv.squaredNorm();
+      const int i = qr.input_tag(g);
+      if (i < 0 || problem.residual(i).loss != nullptr) continue;
+      r1.resize(r0.size());
+      if (!problem.Evaluate(i, r1.data(), nullptr)) {
+        ok[p] = 0;
+        return;
+      }
+      sum[2] += r0.dot(2.0 * (r1 - r0 - h * jv) / (h * h));
     }
-    *second += r0.dot(2.0 * (r1 - r0 - h * jv) / (h * h));
-  }
+  });
   RestoreValues(saved, problem, ordering);
-  return ok;
+  *slope = *gauss_newton = *second = 0.0;
+  for (int p = 0; p < parts; ++p) {
+    if (!ok[p]) return false;
+    *slope += sums[p][0];
+    *gauss_newton += sums[p][1];
+    *second += sums[p][2];
+  }
+  return true;
 }
 
 std::vector<double> SaveValues(const LeastSquares& problem,

@@ -16,9 +16,18 @@ namespace fgs {
 
 // The blocks a solver moves, in elimination order, each over its free
 // components (ParameterBlock::TangentSize). The others are held.
+//
+// And their partition (block_qr.h's BlockPartition), found from the blocks
+// themselves: the tail is the run of constant biases and scales at the end
+// (the calibration the logs share), and the segments are the runs of one
+// log's blocks before it, joined where a residual spans two. Each residual
+// belongs to the part of its first ordered block (part 0 if it has none).
+// Linearisation, evaluation and factorisation then run part by part on up
+// to num_threads threads, and give the same result at every thread count.
 class Ordering {
  public:
-  Ordering(const LeastSquares& problem, std::vector<int> blocks);
+  Ordering(const LeastSquares& problem, std::vector<int> blocks,
+           int num_threads = 1);
 
   int num_blocks() const { return static_cast<int>(blocks_.size()); }
   // The problem's block at position i, and the position of a problem block
@@ -30,7 +39,18 @@ class Ordering {
   int offset(int i) const { return offsets_[i]; }
   int dim() const { return offsets_.back(); }
 
+  const BlockPartition& partition() const { return partition_; }
+  int num_parts() const {
+    return static_cast<int>(partition_.segment_begin.size()) + 1;
+  }
+  // The residuals of part p, ascending.
+  const std::vector<int>& part_residuals(int p) const {
+    return part_residuals_[p];
+  }
+
  private:
+  BlockPartition partition_;
+  std::vector<std::vector<int>> part_residuals_;
   std::vector<int> blocks_;
   std::vector<int> position_;
   std::vector<int> sizes_;
@@ -44,13 +64,16 @@ struct EvaluationFault {
   bool failed() const { return residual >= 0; }
 };
 
-// The cost sum rho(|r|^2) / 2 over the active residuals, or a fault.
+// The cost sum rho(|r|^2) / 2 over the active residuals, or a fault (the
+// first in residual order). With an ordering, part by part on its threads.
 EvaluationFault EvaluateCost(const LeastSquares& problem, double* cost);
+EvaluationFault EvaluateCost(const LeastSquares& problem,
+                             const Ordering& ordering, double* cost);
 
 // Adds the rows r + J dx of every active residual at the current point into
-// qr (made for ordering.sizes()): J over the free components of the
-// ordering's blocks, robust losses applied. *cost as EvaluateCost.
-// weights (optional, one per residual block) scale each block's rows.
+// qr (made for ordering.sizes() and partition()): J over the free components of
+// the ordering's blocks, robust losses applied. *cost as EvaluateCost. weights
+// (optional, one per residual block) scale each block's rows.
 EvaluationFault Linearize(const LeastSquares& problem, const Ordering& ordering,
                           BlockQr* qr, double* cost,
                           const std::vector<double>* weights = nullptr);

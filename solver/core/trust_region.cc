@@ -42,7 +42,7 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
   const int dim = ordering.dim();
   Eigen::VectorXd d2 = Eigen::VectorXd::Zero(dim);
   Eigen::VectorXd damping(dim);
-  auto qr = std::make_unique<BlockQr>(ordering.sizes());
+  auto qr = std::make_unique<BlockQr>(ordering.sizes(), ordering.partition());
   double cost = 0.0;
   bool has_noise = false;
   for (int i = 0; i < p.num_residual_blocks() && !has_noise; ++i) {
@@ -125,7 +125,7 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
         saved = SaveValues(p, ordering);
         ApplyStep(dx, p, ordering);
         double trial = 0.0;
-        const EvaluationFault f = EvaluateCost(p, &trial);
+        const EvaluationFault f = EvaluateCost(p, ordering, &trial);
         if (!f.failed() && trial <= cost + 1e-14 * std::max(1.0, cost)) {
           cost = trial;
         } else {
@@ -238,7 +238,7 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
     double trial = 0.0;
     if (dx.allFinite() && predicted > 0.0) {
       ApplyStep(dx, p, ordering);
-      const EvaluationFault f = EvaluateCost(p, &trial);
+      const EvaluationFault f = EvaluateCost(p, ordering, &trial);
       if (!f.failed() && std::isfinite(trial)) {
         rho = (cost - trial) / predicted;
       }
