@@ -1,5 +1,6 @@
 #include "problems/least_squares.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "glog/logging.h"
@@ -57,10 +58,22 @@ const ceres::LossFunction* LeastSquares::OwnLoss(ceres::LossFunction* loss) {
   return loss;
 }
 
+namespace {
+
+// At least n, and at least twice the capacity when it must grow: graph after
+// graph reserving its own room (the calibrator's logs) then costs amortised
+// linear time, not a copy of everything per graph.
+template <typename T>
+void Grow(std::vector<T>* v, size_t n) {
+  if (n > v->capacity()) v->reserve(std::max(n, 2 * v->capacity()));
+}
+
+}  // namespace
+
 void LeastSquares::Reserve(int parameter_blocks, int residual_blocks) {
-  parameters_.reserve(parameter_blocks);
-  residuals_.reserve(residual_blocks);
-  block_list_.reserve(static_cast<size_t>(residual_blocks) * 2);
+  Grow(&parameters_, parameter_blocks);
+  Grow(&residuals_, residual_blocks);
+  Grow(&block_list_, static_cast<size_t>(residual_blocks) * 2);
 }
 
 void LeastSquares::Parameters(int i, double const** values) const {

@@ -498,7 +498,8 @@ int BlockQr::input_tag(int group) const {
 }
 
 void BlockQr::InputRows(int group, const Eigen::VectorXd& dx,
-                        Eigen::VectorXd* r, Eigen::VectorXd* j_dx) const {
+                        std::vector<double>* r,
+                        std::vector<double>* j_dx) const {
   Seal();
   const int p = static_cast<int>(std::upper_bound(input_first_.begin(),
                                                   input_first_.end(), group) -
@@ -508,18 +509,18 @@ void BlockQr::InputRows(int group, const Eigen::VectorXd& dx,
   const Group& g = part.groups[group - input_first_[p]];
   const int m = g.rows;
   const double* d = &part.data[g.data_at];
-  r->resize(m);
-  j_dx->setZero(m);
-  for (int i = 0; i < m; ++i) (*r)[i] = d[static_cast<size_t>(g.width) * m + i];
+  r->assign(d + static_cast<size_t>(g.width) * m,
+            d + static_cast<size_t>(g.width + 1) * m);
+  j_dx->assign(m, 0.0);
+  double* out = j_dx->data();
   int c = 0;
   for (int k = 0; k < g.num_blocks; ++k) {
     const int b = part.group_blocks[g.blocks_at + k];
     for (int e = 0; e < sizes_[b]; ++e, ++c) {
       const double v = dx[offsets_[b] + e];
       if (v == 0.0) continue;
-      for (int i = 0; i < m; ++i) {
-        (*j_dx)[i] += d[static_cast<size_t>(c) * m + i] * v;
-      }
+      const double* col = d + static_cast<size_t>(c) * m;
+      for (int i = 0; i < m; ++i) out[i] += col[i] * v;
     }
   }
 }

@@ -120,8 +120,9 @@ class BlockQr {
   // The groups of part p: first .. end - 1.
   void InputGroupRange(int p, int* first, int* end) const;
   int input_tag(int group) const;
-  void InputRows(int group, const Eigen::VectorXd& dx, Eigen::VectorXd* r,
-                 Eigen::VectorXd* j_dx) const;
+  // (The buffers keep their capacity: no allocation per group.)
+  void InputRows(int group, const Eigen::VectorXd& dx, std::vector<double>* r,
+                 std::vector<double>* j_dx) const;
   // J^T w for w given group by group (w[group] has its rows).
   Eigen::VectorXd TransposeTimes(
       const std::vector<Eigen::VectorXd>& w_by_group) const;

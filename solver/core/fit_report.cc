@@ -8,6 +8,7 @@
 #include "factors/angles.h"
 #include "factors/linear_factor.h"
 #include "problems/metrics.h"
+#include "solver/core/parallel_for.h"
 
 namespace fgs {
 namespace {
@@ -125,10 +126,29 @@ void Misfits(const LeastSquares& problem, FitReport* report) {
 
 FitReport MakeFitReport(const LeastSquares& problem, const Ordering& ordering,
                         const BlockQr* qr) {
+  // Each residual's |r|^2 and leverage, part by part on the ordering's
+  // threads; then summed into the groups in residual order.
+  const int n = problem.num_residual_blocks();
+  std::vector<double> chi2(n, 0.0), leverage(n, 0.0);
+  std::vector<char> evaluated(n, 0);
+  ParallelFor(ordering.partition().num_threads, ordering.num_parts(),
+              [&](int p) {
+                std::vector<double> r;
+                for (int i : ordering.part_residuals(p)) {
+                  const ResidualBlock& res = problem.residual(i);
+                  if (!res.active) continue;
+                  r.resize(res.cost->num_residuals());
+                  if (!problem.Evaluate(i, r.data(), nullptr)) continue;
+                  evaluated[i] = 1;
+                  for (double v : r) chi2[i] += v * v;
+                  if (qr != nullptr) {
+                    leverage[i] = Leverage(problem, ordering, *qr, i);
+                  }
+                }
+              });
   FitReport report;
   std::map<std::string, int> index;
-  std::vector<double> r;
-  for (int i = 0; i < problem.num_residual_blocks(); ++i) {
+  for (int i = 0; i < n; ++i) {
     const ResidualBlock& res = problem.residual(i);
     if (!res.active) continue;
     const std::string name = GroupName(problem, res);
@@ -138,14 +158,12 @@ FitReport MakeFitReport(const LeastSquares& problem, const Ordering& ordering,
       report.groups.emplace_back();
       report.groups.back().name = name;
     }
+    if (!evaluated[i]) continue;
     FitGroup& g = report.groups[it->second];
-    const int m = res.cost->num_residuals();
-    r.resize(m);
-    if (!problem.Evaluate(i, r.data(), nullptr)) continue;
-    for (double v : r) g.chi2 += v * v;
-    g.residuals += m;
+    g.chi2 += chi2[i];
+    g.residuals += res.cost->num_residuals();
     g.robust = g.robust || res.loss != nullptr;
-    if (qr != nullptr) g.leverage += Leverage(problem, ordering, *qr, i);
+    g.leverage += leverage[i];
   }
   for (FitGroup& g : report.groups) {
     const double dof = g.dof();

@@ -100,7 +100,9 @@ EvaluationFault FirstFault(const std::vector<EvaluationFault>& faults) {
 
 EvaluationFault EvaluatePart(const LeastSquares& problem,
                              const std::vector<int>& residuals, double* cost) {
+  // Summed in a local: *cost sits beside the other parts' (false sharing).
   std::vector<double> r;
+  double sum = 0.0;
   *cost = 0.0;
   for (int i : residuals) {
     const ResidualBlock& res = problem.residual(i);
@@ -111,8 +113,9 @@ EvaluationFault EvaluatePart(const LeastSquares& problem,
     }
     const double c = RobustCost(res.loss, static_cast<int>(r.size()), r.data());
     if (!std::isfinite(c)) return {i, "the cost is not finite"};
-    *cost += c;
+    sum += c;
   }
+  *cost = sum;
   return {};
 }
 
@@ -122,6 +125,8 @@ EvaluationFault LinearizePart(const LeastSquares& problem,
                               const std::vector<int>& residuals, int part,
                               BlockQr* qr, double* cost,
                               const std::vector<double>* weights) {
+  // Summed in a local: *cost sits beside the other parts' (false sharing).
+  double sum = 0.0;
   *cost = 0.0;
   size_t values = 0;
   for (int i : residuals) {
@@ -202,7 +207,7 @@ EvaluationFault LinearizePart(const LeastSquares& problem,
       for (int e = 0; e < m; ++e) c += 0.5 * r[e] * r[e];
     }
     if (!std::isfinite(c)) return {i, "the cost is not finite"};
-    *cost += c;
+    sum += c;
     if (weights != nullptr && (*weights)[i] != 1.0) {
       const double w = (*weights)[i];
       for (double& v : r) v *= w;
@@ -213,6 +218,7 @@ EvaluationFault LinearizePart(const LeastSquares& problem,
     }
     qr->AddRows(which, used, r.data(), m, i);
   }
+  *cost = sum;
   return {};
 }
 
@@ -264,23 +270,31 @@ bool CurvatureAlong(const LeastSquares& problem, const Ordering& ordering,
   std::vector<Eigen::Vector3d> sums(parts, Eigen::Vector3d::Zero());
   std::vector<char> ok(parts, 1);
   ParallelFor(qr.num_threads(), parts, [&](int p) {
-    Eigen::VectorXd r0, jv, r1;
-    Eigen::Vector3d& sum = sums[p];
+    std::vector<double> r0, jv, r1;
+    Eigen::Vector3d sum = Eigen::Vector3d::Zero();  // a local: no false sharing
     int first = 0, end = 0;
     qr.InputGroupRange(p, &first, &end);
     for (int g = first; g < end; ++g) {
       qr.InputRows(g, v, &r0, &jv);
-      sum[0] += r0.dot(jv);
-      sum[1] += jv.squaredNorm();
+      const int m = static_cast<int>(r0.size());
+      double second_sum = 0.0;
+      for (int e = 0; e < m; ++e) {
+        sum[0] += r0[e] * jv[e];
+        sum[1] += jv[e] * jv[e];
+      }
       const int i = qr.input_tag(g);
       if (i < 0 || problem.residual(i).loss != nullptr) continue;
-      r1.resize(r0.size());
+      r1.resize(m);
       if (!problem.Evaluate(i, r1.data(), nullptr)) {
         ok[p] = 0;
         return;
       }
-      sum[2] += r0.dot(2.0 * (r1 - r0 - h * jv) / (h * h));
+      for (int e = 0; e < m; ++e) {
+        second_sum += r0[e] * (2.0 * (r1[e] - r0[e] - h * jv[e]) / (h * h));
+      }
+      sum[2] += second_sum;
     }
+    sums[p] = sum;
   });
   RestoreValues(saved, problem, ordering);
   *slope = *gauss_newton = *second = 0.0;
