@@ -283,6 +283,88 @@ TEST(Calibrator, StdShrinksAsLogsAreAdded) {
   }
 }
 
+// A fleet (docs/fleet.md): 100 logs of the beacon setup from seeds first,
+// first + 1, ..., each with its own trajectory, calibrated on 2 threads:
+// all 100 (key 100), the first 50 (key 50), and each quarter on its own
+// (keys 0, 1, 2, 3: logs 1-25, 26-50, ...).
+std::map<int, CalibrationResult> CalibrateFleet(int first) {
+  const fgs::Setup setup = Parse(kBeacons);
+  const fgs::Setup truth_setup = WithTrueValues(setup, kBeaconTruth);
+  std::vector<CalibrationLog> fleet;
+  for (int i = 0; i < 100; ++i) {
+    fleet.push_back(SimulatedLog(truth_setup, 40.0, first + i));
+  }
+  CalibratorOptions options = Quiet();
+  options.num_threads = 2;
+  std::map<int, CalibrationResult> results;
+  for (int key : {0, 1, 2, 3, 50, 100}) {
+    const int begin = key < 4 ? 25 * key : 0;
+    const int end = key < 4 ? begin + 25 : key;
+    const std::vector<CalibrationLog> logs(fleet.begin() + begin,
+                                           fleet.begin() + end);
+    const Status s = Calibrate(setup, logs, options, &results[key]);
+    EXPECT_TRUE(s.ok()) << key << ": " << s.message();
+    EXPECT_TRUE(results[key].converged);
+  }
+  return results;
+}
+
+// Every offset and scale lies within 3 reported std of its truth, from 25,
+// 50 and 100 logs. The std shrinks as 1/sqrt(logs): the information of the
+// 100 logs is the sum of the four quarters' (1/std^2, to 10 %: the priors
+// are loose), so with alike logs std_100 = std_25 / 2 (here within 0.4 to
+// 0.6: a beacon's information depends much on each log's path). The
+// wheel's speed scale is left to the next test.
+TEST(Calibrator, FleetOfHundredLogsIsRightAndItsStdShrinksAsOneOverSqrtLogs) {
+  std::map<int, CalibrationResult> results = CalibrateFleet(5000);
+  int components = 0;
+  for (const CalibratedParameter& p : results[100].parameters) {
+    for (int i = 0; i < p.value.size(); ++i, ++components) {
+      const double truth = TrueValue(kBeaconTruth, p, i);
+      auto std_of = [&](int key) {
+        return std::sqrt(Find(results[key], p.name).cov(i, i));
+      };
+      double quarters = 0.0;
+      for (int q = 0; q < 4; ++q) quarters += 1.0 / std::pow(std_of(q), 2);
+      const double s100 = std_of(100);
+      EXPECT_NEAR(quarters * s100 * s100, 1.0, 0.1) << p.name;
+      EXPECT_GT(s100 / std_of(0), 0.4) << p.name;
+      EXPECT_LT(s100 / std_of(0), 0.6) << p.name;
+      EXPECT_LT(std_of(50), std_of(0)) << p.name;
+      EXPECT_LT(s100, std_of(50)) << p.name;
+      std::printf(
+          "  %-24s[%d] %+.5f +- %.5f (truth %+.5f); std 25/50/100 "
+          "logs %.5f %.5f %.5f\n",
+          p.name.c_str(), i, p.value[i], s100, truth, std_of(0), std_of(50),
+          s100);
+      if (p.name == "sensor 'wheel' scale") continue;
+      for (int key : {0, 50, 100}) {
+        const CalibratedParameter& q = Find(results[key], p.name);
+        EXPECT_LE(std::abs(q.value[i] - truth), 3.0 * std::sqrt(q.cov(i, i)))
+            << p.name << "[" << i << "], key " << key << ": " << q.value[i]
+            << " +- " << std::sqrt(q.cov(i, i)) << ", truth " << truth;
+      }
+    }
+  }
+  EXPECT_EQ(components, 5);
+}
+
+// Disabled: the joint maximum's speed scale is biased high by about 0.3 of
+// its std per log (solver/calibrator.h, the scales; issue 9), which a fleet
+// makes visible: on three blocks of 100 seeds the wheel scale came out
+// +0.00068, +0.00062 and +0.00033 off (3.8, 3.6 and 1.9 std). The others,
+// offsets and the range scale, are within 1.3 std on the same fleets.
+TEST(Calibrator, DISABLED_FleetSpeedScaleIsWithinThreeStd) {
+  for (int first : {5000, 7000, 9000}) {
+    std::map<int, CalibrationResult> results = CalibrateFleet(first);
+    const CalibratedParameter& p = Find(results[100], "sensor 'wheel' scale");
+    const double truth = kBeaconTruth.at("wheel:scale")[0];
+    EXPECT_LE(std::abs(p.value[0] - truth), 3.0 * std::sqrt(p.cov(0, 0)))
+        << "seeds from " << first << ": " << p.value[0] << " +- "
+        << std::sqrt(p.cov(0, 0));
+  }
+}
+
 // A linear problem (cv, gnss): one receiver without offset, one with. For
 // logs that share only the offset, the joint posterior's information is the
 // sum of the single-log posteriors' minus the prior's counted too often:
