@@ -11,6 +11,55 @@
 
 namespace fgs {
 
+namespace {
+
+// The tail is the run of constant biases and scales at the end (all of the
+// blocks, if that is all there is: then one segment and no tail); the
+// segments are the runs of one log's (source's) blocks before it, joined
+// where a residual spans two.
+BlockPartition FindPartition(const LeastSquares& problem,
+                             const std::vector<int>& blocks,
+                             const std::vector<int>& position,
+                             int num_threads) {
+  const int n = static_cast<int>(blocks.size());
+  auto is_shared = [&](int i) {
+    const BlockKind kind = problem.parameter(blocks[i]).kind;
+    return kind == BlockKind::kBias || kind == BlockKind::kScale;
+  };
+  int tail = n;
+  while (tail > 0 && is_shared(tail - 1)) --tail;
+  if (tail == 0) tail = n;
+  std::vector<int> begins(1, 0), segment_of(n, 0);
+  for (int i = 1; i < tail; ++i) {
+    if (problem.parameter(blocks[i]).source !=
+        problem.parameter(blocks[i - 1]).source) {
+      begins.push_back(i);
+    }
+    segment_of[i] = static_cast<int>(begins.size()) - 1;
+  }
+  std::vector<char> join(begins.size(), 0);
+  for (int r = 0; r < problem.num_residual_blocks(); ++r) {
+    int lo = INT_MAX, hi = -1;  // the segments of its blocks
+    for (int k = 0; k < problem.num_blocks(r); ++k) {
+      const int pos = position[problem.blocks(r)[k]];
+      if (pos < 0 || pos >= tail) continue;
+      lo = std::min(lo, segment_of[pos]);
+      hi = std::max(hi, segment_of[pos]);
+    }
+    for (int s = lo; s < hi; ++s) join[s] = 1;
+  }
+  BlockPartition partition;
+  partition.segment_begin.assign(1, 0);
+  for (size_t s = 1; s < begins.size(); ++s) {
+    if (!join[s - 1]) partition.segment_begin.push_back(begins[s]);
+  }
+  partition.tail_begin = tail;
+  partition.num_threads = std::max(1, num_threads);
+  return partition;
+}
+
+}  // namespace
+
 Ordering::Ordering(const LeastSquares& problem, std::vector<int> blocks,
                    int num_threads)
     : blocks_(std::move(blocks)),
@@ -24,64 +73,23 @@ Ordering::Ordering(const LeastSquares& problem, std::vector<int> blocks,
     sizes_.push_back(b.TangentSize());
     offsets_.push_back(offsets_.back() + sizes_.back());
   }
-  // The tail: the constant biases and scales at the end.
+  partition_ = FindPartition(problem, blocks_, position_, num_threads);
+  // Each residual in the part of its first ordered block (part 0 if none).
   const int n = static_cast<int>(blocks_.size());
-  auto is_shared = [&](int i) {
-    const BlockKind kind = problem.parameter(blocks_[i]).kind;
-    return kind == BlockKind::kBias || kind == BlockKind::kScale;
-  };
-  int tail = n;
-  while (tail > 0 && is_shared(tail - 1)) --tail;
-  if (tail == 0) tail = n;  // nothing else: one segment
-  // The segments: the runs of one log's blocks, ...
-  std::vector<int> begins(1, 0), segment_of(n, 0);
-  for (int i = 1; i < tail; ++i) {
-    if (problem.parameter(blocks_[i]).source !=
-        problem.parameter(blocks_[i - 1]).source) {
-      begins.push_back(i);
-    }
-    segment_of[i] = static_cast<int>(begins.size()) - 1;
-  }
-  // ... joined where a residual spans two.
-  auto span = [&](int r, int* lo, int* hi) {
-    *lo = INT_MAX;
-    *hi = -1;
-    for (int k = 0; k < problem.num_blocks(r); ++k) {
-      const int pos = position_[problem.blocks(r)[k]];
-      if (pos < 0) continue;
-      *lo = std::min(*lo, pos);
-      *hi = std::max(*hi, pos);
-    }
-  };
-  std::vector<char> join(begins.size(), 0);
-  for (int r = 0; r < problem.num_residual_blocks(); ++r) {
-    int lo = INT_MAX, hi = -1;  // over the segments' blocks
-    for (int k = 0; k < problem.num_blocks(r); ++k) {
-      const int pos = position_[problem.blocks(r)[k]];
-      if (pos < 0 || pos >= tail) continue;
-      lo = std::min(lo, segment_of[pos]);
-      hi = std::max(hi, segment_of[pos]);
-    }
-    for (int s = lo; s < hi; ++s) join[s] = 1;
-  }
-  partition_.segment_begin.assign(1, 0);
-  for (size_t s = 1; s < begins.size(); ++s) {
-    if (!join[s - 1]) partition_.segment_begin.push_back(begins[s]);
-  }
-  partition_.tail_begin = tail;
-  partition_.num_threads = std::max(1, num_threads);
-  // Each residual in the part of its first ordered block.
   std::vector<int> part_of(n, num_parts() - 1);
   for (int s = 0, i = 0; s + 1 < num_parts(); ++s) {
-    const int end =
-        s + 2 < num_parts() ? partition_.segment_begin[s + 1] : tail;
+    const int end = s + 2 < num_parts() ? partition_.segment_begin[s + 1]
+                                        : partition_.tail_begin;
     for (; i < end; ++i) part_of[i] = s;
   }
   part_residuals_.assign(num_parts(), {});
   for (int r = 0; r < problem.num_residual_blocks(); ++r) {
-    int lo = 0, hi = 0;
-    span(r, &lo, &hi);
-    part_residuals_[hi < 0 ? 0 : part_of[lo]].push_back(r);
+    int first = INT_MAX;
+    for (int k = 0; k < problem.num_blocks(r); ++k) {
+      const int pos = position_[problem.blocks(r)[k]];
+      if (pos >= 0) first = std::min(first, pos);
+    }
+    part_residuals_[first == INT_MAX ? 0 : part_of[first]].push_back(r);
   }
 }
 
