@@ -26,10 +26,11 @@
 // segments, each of which its rows tie only to itself and to a tail of
 // shared blocks after all segments (a log's states, and the calibration
 // every log shares), each segment is eliminated on its own, on its own
-// thread, and its storage is its own: what it leaves on the tail blocks is
-// one small row group, the log's reduced system (its Schur complement onto
-// the shared blocks, in square-root form). Those are then stacked in segment
-// order under the tail's own rows and the tail eliminated last. The order
+// thread, and its storage is its own: what it leaves on the tail blocks (a
+// small row group, usually one, at most as many rows as the tail has
+// columns) is the log's reduced system, its Schur complement onto the shared
+// blocks in square-root form. Those are then stacked in segment order under
+// the tail's own rows, and the tail is eliminated last. The order
 // of every stack is the one a single pass over the blocks would make, so
 // the factorisation is the same, bit for bit, at every thread count and as
 // without the partition; the back substitution and the selected inverse run
