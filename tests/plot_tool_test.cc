@@ -259,6 +259,13 @@ TEST(FgsEvaluate, PlotDirWritesThePlots) {
       "fgs_smooth", "--setup=" + data + "/setup.yaml --log=" + data +
                         "/log.csv --out=" + dir + "/est.csv --quiet");
   ASSERT_EQ(smooth.exit_code, 0) << smooth.err;
+  // The default: ../tools beside the program, which holds when the build
+  // folder is in the source tree (build/, build-asan/).
+  std::error_code ec;
+  if (std::filesystem::canonical(BinaryDir() + "/..", ec) !=
+      std::filesystem::canonical(SourceDir(), ec)) {
+    GTEST_SKIP() << "the build folder is not in the source tree";
+  }
   unsetenv("FGS_TOOLS_DIR");
   const RunResult ev = RunProgram(
       "fgs_evaluate", "--estimates=" + dir + "/est.csv --truth=" + data +
