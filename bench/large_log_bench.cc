@@ -42,6 +42,7 @@
 #include <vector>
 
 #include "Eigen/Cholesky"
+#include "bench/peak_memory.h"
 #include "benchmark/benchmark.h"
 #include "factors/cv_motion_factor.h"
 #include "problems/factor_graph.h"
@@ -69,27 +70,6 @@ sensors:
     R: [[2.25, 0.5], [0.5, 2.25]]
 )";
 
-// A field of /proc/self/status in kB (VmRSS, VmHWM), or -1.
-double StatusKb(const std::string& field) {
-  std::ifstream in("/proc/self/status");
-  std::string line;
-  while (std::getline(in, line)) {
-    if (line.compare(0, field.size() + 1, field + ":") == 0) {
-      std::istringstream s(line.substr(field.size() + 1));
-      double kb = -1.0;
-      s >> kb;
-      return kb;
-    }
-  }
-  return -1.0;
-}
-
-// Resets the peak resident set (VmHWM) to the current one (Linux >= 4.0).
-void ResetPeak() {
-  std::ofstream out("/proc/self/clear_refs");
-  out << "5";
-}
-
 // Times a phase and measures its peak memory beyond the resident set before
 // it.
 template <typename F>
@@ -97,9 +77,7 @@ void Phase(benchmark::State& state, const std::string& name, double rows,
            F&& f) {
   // Freed heap goes back to the system first, so that the resident set
   // before the phase is what is still held (glibc keeps freed memory).
-  malloc_trim(0);
-  ResetPeak();
-  const double before_kb = StatusKb("VmRSS");
+  const double before_kb = ResetPeak();
   const auto start = std::chrono::steady_clock::now();
   f();
   const double seconds =

@@ -12,7 +12,7 @@ packages=(
   libgoogle-glog-dev libgflags-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libyaml-cpp-dev
-  python3 python3-matplotlib python3-numpy
+  python3 python3-matplotlib python3-numpy time
   libopenmpi-dev openmpi-bin
 )
 case "${1:-}" in
