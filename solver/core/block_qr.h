@@ -70,7 +70,6 @@ class BlockQr {
   int num_threads() const { return num_threads_; }
   // The parts: the segments, then the tail (the last part, maybe empty).
   int num_parts() const { return static_cast<int>(parts_.size()); }
-  int part_of_block(int i) const { return part_of_block_[i]; }
 
   // Makes room for num_groups AddRows calls totalling about num_doubles
   // values (m x (width + 1) each) in a part, and for what factorising
