@@ -44,6 +44,7 @@
 #include <vector>
 
 #include "Eigen/Cholesky"
+#include "bench/bench_setups.h"
 #include "benchmark/benchmark.h"
 #include "factors/cv_motion_factor.h"
 #include "problems/factor_graph.h"
@@ -62,35 +63,9 @@
 namespace fgs {
 namespace {
 
-constexpr char kRadarSetup[] = R"(
-state: cv
-motion: {q: 0.05}
-prior:
-  t: 0.0
-  mean: [100, 50, 1, 0.5]
-  std: [5, 5, 1, 1]
-sensors:
-  gnss:
-    type: gnss_position
-    R: [[2.25, 0.5], [0.5, 2.25]]
-  radar:
-    type: range_bearing
-    position: [0, 0]
-    std: [0.5, 0.01]
-)";
-
-constexpr char kGnssSetup[] = R"(
-state: cv
-motion: {q: 0.05}
-prior:
-  t: 0.0
-  mean: [100, 50, 1, 0.5]
-  std: [5, 5, 1, 1]
-sensors:
-  gnss:
-    type: gnss_position
-    R: [[2.25, 0.5], [0.5, 2.25]]
-)";
+// The setups, bench/setups/NAME.yaml.
+constexpr char kRadarSetup[] = "cv_gnss_radar";
+constexpr char kGnssSetup[] = "cv_gnss";
 
 struct Problem {
   Setup setup;
@@ -99,13 +74,9 @@ struct Problem {
 
 // num_states states: t = 0 (the prior) and t = 1, 2, ... s, every sensor
 // reporting at each of those seconds.
-Problem MakeProblem(const char* yaml, int num_states, uint64_t seed) {
+Problem MakeProblem(const char* setup_name, int num_states, uint64_t seed) {
   Problem p;
-  const Status s = ParseSetup(yaml, "bench.yaml", &p.setup);
-  if (!s.ok()) {
-    std::fprintf(stderr, "%s\n", s.message().c_str());
-    std::abort();
-  }
+  p.setup = LoadBenchSetup(setup_name);
   const Setup& setup = p.setup;
   std::mt19937_64 rng(seed);
   std::normal_distribution<double> normal;
@@ -145,13 +116,13 @@ Problem MakeProblem(const char* yaml, int num_states, uint64_t seed) {
   return p;
 }
 
-const Problem& CachedProblem(const char* yaml, int num_states) {
+const Problem& CachedProblem(const char* setup_name, int num_states) {
   static std::map<std::pair<const char*, int>, Problem> cache;
-  auto it = cache.find({yaml, num_states});
+  auto it = cache.find({setup_name, num_states});
   if (it == cache.end()) {
     it = cache
-             .emplace(std::make_pair(yaml, num_states),
-                      MakeProblem(yaml, num_states, 7))
+             .emplace(std::make_pair(setup_name, num_states),
+                      MakeProblem(setup_name, num_states, 7))
              .first;
   }
   return it->second;

@@ -42,6 +42,7 @@
 #include <vector>
 
 #include "Eigen/Cholesky"
+#include "bench/bench_setups.h"
 #include "bench/peak_memory.h"
 #include "benchmark/benchmark.h"
 #include "factors/cv_motion_factor.h"
@@ -56,19 +57,6 @@
 
 namespace fgs {
 namespace {
-
-constexpr char kSetup[] = R"(
-state: cv
-motion: {q: 0.05}
-prior:
-  t: 0.0
-  mean: [100, 50, 1, 0.5]
-  std: [5, 5, 1, 1]
-sensors:
-  gnss:
-    type: gnss_position
-    R: [[2.25, 0.5], [0.5, 2.25]]
-)";
 
 // Times a phase and measures its peak memory beyond the resident set before
 // it.
@@ -131,8 +119,7 @@ std::vector<Measurement> MakeRows(const Setup& setup, int n, double outliers) {
 void BM_LargeLog(benchmark::State& state) {
   const int n = static_cast<int>(state.range(0));
   const bool gated = state.range(1) != 0;
-  Setup setup;
-  Check(ParseSetup(kSetup, "large.yaml", &setup));
+  Setup setup = LoadBenchSetup("cv_gnss");
   if (gated) setup.sensors[0].gate = 0.999;
   char dir_template[] = "/tmp/fgs_large_log_XXXXXX";
   const char* dir = mkdtemp(dir_template);
@@ -166,8 +153,7 @@ void BM_LargeLog(benchmark::State& state) {
 // smoother's memory goes.
 void BM_LargeLogPhases(benchmark::State& state) {
   const int n = static_cast<int>(state.range(0));
-  Setup setup;
-  Check(ParseSetup(kSetup, "large.yaml", &setup));
+  Setup setup = LoadBenchSetup("cv_gnss");
   const std::vector<Measurement> rows = MakeRows(setup, n, 0.0);
   for (auto _ : state) {
     FactorGraph graph;

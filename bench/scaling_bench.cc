@@ -4,9 +4,11 @@
 // none), on simulated logs of N states, and in the same run its baseline on
 // the same log:
 //
-//   workload 0  cv + gnss (1 Hz)                  baseline: RunKalmanRts
+//   workload 0  cv + gnss (1 Hz;                  baseline: RunKalmanRts
+//               bench/setups/cv_gnss.yaml)
 //   workload 1  cv + gnss + range_bearing radar    baseline: RunKalmanRts on
-//               (1 Hz, the same times)              its cv + gnss rows
+//               (1 Hz, the same times;             its cv + gnss rows
+//               bench/setups/cv_gnss_radar.yaml)
 //   workload 2  ct: data/turn's setup (yaw rate   baseline: the EKF + RTS
 //               with a random-walk bias at 10 Hz,   pass (InitializeStates;
 //               speed at 5 Hz, gnss at 1 Hz)        the graph built untimed)
@@ -29,6 +31,7 @@
 #include <tuple>
 #include <vector>
 
+#include "bench/bench_setups.h"
 #include "bench/peak_memory.h"
 #include "benchmark/benchmark.h"
 #include "problems/factor_graph.h"
@@ -40,36 +43,6 @@
 
 namespace fgs {
 namespace {
-
-constexpr char kCvGnss[] = R"(
-state: cv
-motion: {q: 0.05}
-prior:
-  t: 0.0
-  mean: [100, 50, 1, 0.5]
-  std: [5, 5, 1, 1]
-sensors:
-  gnss:
-    type: gnss_position
-    R: [[2.25, 0.5], [0.5, 2.25]]
-)";
-
-constexpr char kCvGnssRadar[] = R"(
-state: cv
-motion: {q: 0.05}
-prior:
-  t: 0.0
-  mean: [100, 50, 1, 0.5]
-  std: [5, 5, 1, 1]
-sensors:
-  gnss:
-    type: gnss_position
-    R: [[2.25, 0.5], [0.5, 2.25]]
-  radar:
-    type: range_bearing
-    position: [0, 0]
-    std: [0.5, 0.01]
-)";
 
 // The cv + gnss part of a setup and its rows (the Kalman/RTS baseline).
 void GnssPart(const Setup& setup, const std::vector<Measurement>& rows,
@@ -107,8 +80,7 @@ const Log& CachedLog(int workload, int states) {
                   &log.setup);
     duration = (states - 1) / 10.0;  // the gyro's 10 Hz
   } else {
-    s = ParseSetup(workload == 0 ? kCvGnss : kCvGnssRadar, "bench.yaml",
-                   &log.setup);
+    log.setup = LoadBenchSetup(workload == 0 ? "cv_gnss" : "cv_gnss_radar");
   }
   Simulation sim;
   if (s.ok()) s = Simulate(log.setup, duration, 7, &sim);

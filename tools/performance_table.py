@@ -29,21 +29,8 @@ WORKLOADS = {0: "cv + gnss", 1: "cv + gnss + radar", 2: "ct (yaw rate + bias, sp
 BASELINES = {0: "Kalman/RTS", 1: "Kalman/RTS (its gnss rows)", 2: "EKF + RTS"}
 
 # The whole-process log: scaling_bench's workload 1.
-RADAR_SETUP = """state: cv
-motion: {q: 0.05}
-prior:
-  t: 0.0
-  mean: [100, 50, 1, 0.5]
-  std: [5, 5, 1, 1]
-sensors:
-  gnss:
-    type: gnss_position
-    R: [[2.25, 0.5], [0.5, 2.25]]
-  radar:
-    type: range_bearing
-    position: [0, 0]
-    std: [0.5, 0.01]
-"""
+RADAR_SETUP = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..",
+                           "bench", "setups", "cv_gnss_radar.yaml")
 
 BEGIN = "<!-- scaling_table: begin -->"
 END = "<!-- scaling_table: end -->"
@@ -92,10 +79,8 @@ def run_bench(build, max_log10, json_out):
 def whole_process(build):
     """fgs_smooth on 10^5 cv + gnss + radar states: wall, CPU, peak RSS."""
     tmp = tempfile.mkdtemp(prefix="fgs_perf_")
-    setup = os.path.join(tmp, "setup.yaml")
+    setup = RADAR_SETUP
     log = os.path.join(tmp, "log.csv")
-    with open(setup, "w") as f:
-        f.write(RADAR_SETUP)
     simulate = [os.path.join(build, "fgs_simulate"), "--setup=" + setup,
                 "--duration=99999", "--seed=7", "--log=" + log,
                 "--truth=" + os.path.join(tmp, "truth.csv")]
@@ -144,7 +129,6 @@ def table(benchmarks):
             BASELINES[w], human(b["baseline_cpu_s"]), b["ratio"],
             b["iterations"], "yes" if b["converged"] else "**no**",
             b["peak_MB"], b["bytes_per_state"] / 1024.0))
-    lines = [row for row in rows]
     scaling = []
     for w in WORKLOADS:
         for c in (1, 0):
@@ -152,7 +136,7 @@ def table(benchmarks):
             if lo and hi:
                 scaling.append("%s, covariances %s: %.2f" % (
                     WORKLOADS[w], "yes" if c else "no", hi / lo))
-    return lines, scaling
+    return rows, scaling
 
 
 def main():
@@ -172,7 +156,11 @@ def main():
         if BEGIN not in text or END not in text:
             fail("%s: no %s ... %s markers" % (a.docs, BEGIN, END))
     load_before = os.getloadavg()
-    json_out = a.json or tempfile.mktemp(prefix="fgs_scaling_", suffix=".json")
+    if a.json is None:
+        handle, json_out = tempfile.mkstemp(prefix="fgs_scaling_", suffix=".json")
+        os.close(handle)
+    else:
+        json_out = a.json
     benchmarks, command = run_bench(a.build, a.max_log10, json_out)
     wall, cpu, rss = whole_process(a.build)
     load_after = os.getloadavg()
