@@ -488,23 +488,23 @@ void BlockQr::InputGroupRange(int p, int* first, int* end) const {
   *end = input_first_[p + 1];
 }
 
-int BlockQr::input_tag(int group) const {
+int BlockQr::PartOfGroup(int group) const {
   Seal();
-  const int p = static_cast<int>(std::upper_bound(input_first_.begin(),
-                                                  input_first_.end(), group) -
-                                 input_first_.begin()) -
-                1;
+  return static_cast<int>(
+             std::upper_bound(input_first_.begin(), input_first_.end(), group) -
+             input_first_.begin()) -
+         1;
+}
+
+int BlockQr::input_tag(int group) const {
+  const int p = PartOfGroup(group);
   return parts_[p].groups[group - input_first_[p]].tag;
 }
 
 void BlockQr::InputRows(int group, const Eigen::VectorXd& dx,
                         std::vector<double>* r,
                         std::vector<double>* j_dx) const {
-  Seal();
-  const int p = static_cast<int>(std::upper_bound(input_first_.begin(),
-                                                  input_first_.end(), group) -
-                                 input_first_.begin()) -
-                1;
+  const int p = PartOfGroup(group);
   const Part& part = parts_[p];
   const Group& g = part.groups[group - input_first_[p]];
   const int m = g.rows;

@@ -202,6 +202,8 @@ class BlockQr {
   }
   int RowEntries(int j) const { return row_end_[j] - row_begin_[j]; }
   void Seal() const;
+  // The part an input group (a global index) belongs to.
+  int PartOfGroup(int group) const;
 
   std::vector<int> sizes_;
   std::vector<int> offsets_;
