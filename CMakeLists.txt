@@ -13,6 +13,9 @@ option(FGS_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(FGS_BUILD_BENCHMARKS "Build the Google Benchmark programs" ON)
 option(FGS_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 option(FGS_FUZZ "Build the libFuzzer targets (clang only)" OFF)
+# MPI (fgs_calibrate under mpirun; docs/fleet.md): on when found.
+find_package(MPI QUIET COMPONENTS CXX)
+option(FGS_WITH_MPI "Build fgs_calibrate with MPI (mpirun -np P)" ${MPI_CXX_FOUND})
 
 if(FGS_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
@@ -45,9 +48,23 @@ file(GLOB FGS_SOLVER_SOURCES CONFIGURE_DEPENDS solver/*.cc solver/core/*.cc)
 add_library(fgs_solver ${FGS_SOLVER_SOURCES})
 target_link_libraries(fgs_solver PUBLIC fgs_problems)
 
+# solver/mpi/: the core's exchange over MPI ranks.
+if(FGS_WITH_MPI)
+  if(NOT MPI_CXX_FOUND)
+    message(FATAL_ERROR "FGS_WITH_MPI is on but MPI was not found (apt-get install libopenmpi-dev openmpi-bin)")
+  endif()
+  add_library(fgs_mpi solver/mpi/mpi_exchange.cc)
+  target_link_libraries(fgs_mpi PUBLIC fgs_solver MPI::MPI_CXX)
+  find_program(FGS_MPIEXEC NAMES mpirun mpiexec HINTS ${MPIEXEC_EXECUTABLE})
+endif()
+
 # apps/: the command-line programs, one fgs_*.cc each.
 add_library(fgs_app_util STATIC apps/app_util.cc)
 target_link_libraries(fgs_app_util PUBLIC fgs_solver gflags)
+if(FGS_WITH_MPI)
+  target_link_libraries(fgs_app_util PUBLIC fgs_mpi)
+  target_compile_definitions(fgs_app_util PUBLIC FGS_WITH_MPI=1)
+endif()
 file(GLOB FGS_APP_SOURCES CONFIGURE_DEPENDS apps/fgs_*.cc)
 set(FGS_APPS "")
 foreach(source ${FGS_APP_SOURCES})

@@ -113,8 +113,19 @@ void InitProgram(const char* usage, int* argc, char*** argv) {
   std::atexit([] { Log().Flush(); });
 }
 
+namespace {
+bool silent = false;  // an MPI rank other than 0
+}  // namespace
+
+void QuietUnlessRankZero(int rank) {
+  if (rank == 0) return;
+  silent = true;
+  FLAGS_minloglevel = google::GLOG_ERROR;
+}
+
 int Fail(const Status& status) {
   Log().Drop();
+  if (silent) return 1;
   // One line of printable text: control characters (from a binary file's
   // bytes quoted in the message) become '?', and a very long message (a
   // long field quoted) keeps its start, with the file and line, and its end,
@@ -136,16 +147,20 @@ int Fail(const Status& status) {
 }
 
 void Warn(const std::string& message) {
+  if (silent) return;
   std::cerr << program_name << ": warning: " << message << std::endl;
 }
 
-Progress* ProgramProgress(bool quiet) {
+Progress* ProgramProgress(bool quiet, double period_seconds) {
   static Progress* progress = nullptr;
   if (progress == nullptr) {
-    progress =
-        quiet ? new Progress() : new Progress([](const std::string& line) {
-          std::cerr << program_name << ": " << line << std::endl;
-        });
+    progress = quiet ? new Progress()
+                     : new Progress(
+                           [](const std::string& line) {
+                             std::cerr << program_name << ": " << line
+                                       << std::endl;
+                           },
+                           period_seconds);
   }
   return progress;
 }

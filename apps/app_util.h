@@ -27,8 +27,14 @@ Status RequireFlags(
 void Warn(const std::string& message);
 
 // Progress lines for long runs on stderr, "<program>: [3.1 s] solving:
-// iteration 12, cost ..." (core/progress.h); silent when quiet.
-Progress* ProgramProgress(bool quiet);
+// iteration 12, cost ..." (core/progress.h), at most one a period; silent
+// when quiet.
+Progress* ProgramProgress(bool quiet, double period_seconds = 2.0);
+
+// For the ranks of an MPI run: on every rank but 0, Fail and Warn print
+// nothing and glog only errors (every rank reaches the same verdicts;
+// rank 0 says them).
+void QuietUnlessRankZero(int rank);
 
 // The fit report's lines on stdout (indented), and its warnings.
 void PrintFit(const FitReport& fit);

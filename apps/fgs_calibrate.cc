@@ -9,6 +9,10 @@
 #include "problems/path_list.h"
 #include "problems/setup.h"
 #include "solver/calibrator.h"
+#include "solver/fleet_share.h"
+#ifdef FGS_WITH_MPI
+#include "solver/mpi/mpi_exchange.h"
+#endif
 
 DEFINE_string(setup, "",
               "sensor setup (YAML); biases and scales with model: constant and "
@@ -42,7 +46,9 @@ DEFINE_int32(threads, 1,
              "parallel, each log on one thread at a time; the answer is the "
              "same, bit for bit, at every count (with --solver=ceres, "
              "Ceres's threads)");
-DEFINE_bool(quiet, false, "no progress lines on stderr");
+DEFINE_bool(quiet, false,
+            "no progress lines on stderr (under mpirun, rank 0 prints one a "
+            "solver iteration)");
 
 namespace {
 
@@ -66,8 +72,20 @@ int main(int argc, char** argv) {
       "usage: fgs_calibrate --setup=setup.yaml --logs=a.csv,b.csv|@logs.txt "
       "[--truths=ta.csv,tb.csv|@truths.txt] --out=calibrated.yaml "
       "[--estimate_noise] [--allow_unobservable] (list files: "
-      "docs/fleet.md)",
+      "docs/fleet.md)\n"
+      "Under mpirun -np P (an MPI build), the logs are spread over the P "
+      "ranks, a contiguous run each balanced by rows; each rank reads, starts "
+      "and eliminates only its own, and the answer is the same as in one "
+      "process. Rank 0 prints and writes.",
       &argc, &argv);
+#ifdef FGS_WITH_MPI
+  fgs::MpiSession mpi(&argc, &argv);
+  const fgs::Exchange* exchange = mpi.exchange();
+#else
+  const fgs::Exchange* exchange = nullptr;
+#endif
+  const int rank = exchange != nullptr ? exchange->rank() : 0;
+  fgs::QuietUnlessRankZero(rank);
   using fgs::Fail;
   fgs::Status s = fgs::NoPositionalArguments(argc, argv);
   if (s.ok()) {
@@ -107,30 +125,32 @@ int main(int argc, char** argv) {
   options.max_iterations = FLAGS_max_iterations;
   options.num_threads = FLAGS_threads;
   options.use_ceres = FLAGS_solver == "ceres";
-  options.progress = fgs::ProgramProgress(FLAGS_quiet);
+  // Under mpirun: a line a solver iteration.
+  options.progress = fgs::ProgramProgress(FLAGS_quiet || rank != 0,
+                                          exchange != nullptr ? 0.0 : 2.0);
 
   fgs::Setup setup;
   if (s = fgs::LoadSetup(FLAGS_setup, &setup); !s.ok()) return Fail(s);
   if (s = fgs::CheckCalibrationTargets(setup); !s.ok()) return Fail(s);
   std::vector<fgs::CalibrationLog> logs;
-  if (s = fgs::LoadCalibrationLogs(setup, log_paths, truth_paths, &logs);
+  if (s = fgs::LoadFleetShare(setup, log_paths, truth_paths, exchange, &logs,
+                              &options.share);
       !s.ok())
     return Fail(s);
   fgs::CalibrationResult result;
   if (s = fgs::Calibrate(setup, logs, options, &result); !s.ok())
     return Fail(s);
+  if (rank != 0) return 0;  // rank 0 writes and reports
   if (s = fgs::WriteCalibratedSetup(FLAGS_out, result); !s.ok()) return Fail(s);
 
-  std::cout << "calibrated from " << logs.size() << " log(s) ("
+  std::cout << "calibrated from " << log_paths.size() << " log(s) ("
             << result.num_rows << " rows, " << result.num_states << " states"
             << (truth_paths.empty() ? "" : ", with truths") << ") in "
             << result.iterations << " solver iterations ("
             << (result.converged ? "converged" : "NOT converged")
             << "), final cost " << result.final_cost << "\n";
-  std::vector<std::string> log_names;
-  for (const fgs::CalibrationLog& log : logs) log_names.push_back(log.path);
   for (const std::string& line :
-       result.gated.Describe(setup.SensorNames(), log_names)) {
+       result.gated.Describe(setup.SensorNames(), log_paths)) {
     std::cout << "  " << line << "\n";
   }
   fgs::PrintFit(result.fit);

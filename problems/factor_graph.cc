@@ -140,6 +140,34 @@ SharedParameters::SharedParameters(const Setup& setup)
   }
 }
 
+int AddSharedBlock(const Setup& setup, int sensor, bool is_scale, int source,
+                   SharedParameters* shared, LeastSquares* problem) {
+  int& block =
+      is_scale ? shared->scale_block[sensor] : shared->bias_block[sensor];
+  if (block >= 0) return block;
+  const SensorSpec& spec = setup.sensors[sensor];
+  const ParameterSpec& p = is_scale ? spec.scale : spec.bias;
+  ParameterBlock tag;
+  tag.kind = is_scale ? BlockKind::kScale : BlockKind::kBias;
+  tag.sensor = sensor;
+  tag.t = setup.prior_t;
+  tag.source = source;
+  tag.constant = !p.estimated();
+  if (!is_scale) tag.angles = BiasAngleMask(spec);
+  block = problem->AddParameterBlock(
+      is_scale ? &shared->scale[sensor] : shared->bias[sensor].data(),
+      is_scale ? 1 : spec.type->dim, tag);
+  if (p.estimated() && p.has_prior) {
+    ResidualBlock r;
+    r.kind = ResidualKind::kParameterPrior;
+    r.sensor = sensor;
+    r.source = source;
+    problem->AddResidualBlock(MakeGaussianPrior(p.value, p.prior_cov), nullptr,
+                              {block}, r);
+  }
+  return block;
+}
+
 std::vector<int> FactorGraph::OrderedBlocks(bool include_constants) const {
   std::vector<int> blocks;
   blocks.reserve(times.size() + 4);
@@ -367,8 +395,9 @@ void Builder::AddConstantBias(int s) {
   SensorBlocks& b = graph_->sensors[s];
   const SensorSpec& spec = setup_.sensors[s];
   // A shared block, and its prior, enter the problem once.
-  if (b.shared_bias != nullptr && shared_->bias_block[s] >= 0) {
-    b.bias_block.assign(1, shared_->bias_block[s]);
+  if (b.shared_bias != nullptr) {
+    b.bias_block.assign(1, AddSharedBlock(setup_, s, /*is_scale=*/false,
+                                          graph_->source, shared_, &problem_));
     return;
   }
   ParameterBlock tag = BlockTag(BlockKind::kBias, s, setup_.prior_t);
@@ -376,7 +405,6 @@ void Builder::AddConstantBias(int s) {
   tag.angles = BiasAngleMask(spec);
   const int block = problem_.AddParameterBlock(b.bias(0), b.bias_dim, tag);
   b.bias_block.assign(1, block);
-  if (b.shared_bias != nullptr) shared_->bias_block[s] = block;
   if (b.bias_estimated && spec.bias.has_prior) {
     problem_.AddResidualBlock(
         MakeGaussianPrior(spec.bias.value, spec.bias.prior_cov), nullptr,
@@ -410,14 +438,14 @@ void Builder::AddWalk(int s) {
 void Builder::AddScale(int s) {
   SensorBlocks& b = graph_->sensors[s];
   const SensorSpec& spec = setup_.sensors[s];
-  if (b.shared_scale != nullptr && shared_->scale_block[s] >= 0) {
-    b.scale_block = shared_->scale_block[s];
+  if (b.shared_scale != nullptr) {
+    b.scale_block = AddSharedBlock(setup_, s, /*is_scale=*/true, graph_->source,
+                                   shared_, &problem_);
     return;
   }
   ParameterBlock tag = BlockTag(BlockKind::kScale, s, setup_.prior_t);
   tag.constant = !b.scale_estimated;
   b.scale_block = problem_.AddParameterBlock(b.scale_value(), 1, tag);
-  if (b.shared_scale != nullptr) shared_->scale_block[s] = b.scale_block;
   if (b.scale_estimated && spec.scale.has_prior) {
     problem_.AddResidualBlock(
         MakeGaussianPrior(spec.scale.value, spec.scale.prior_cov), nullptr,

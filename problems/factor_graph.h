@@ -146,6 +146,13 @@ struct SharedParameters {
   std::vector<int> scale_block;
 };
 
+// The problem block of sensor `sensor`'s shared constant bias (is_scale:
+// its scale), added with its prior (when estimated and given one) unless
+// it is there: what BuildFactorGraph does for the first log with rows of
+// the sensor. source: the log named in its messages.
+int AddSharedBlock(const Setup& setup, int sensor, bool is_scale, int source,
+                   SharedParameters* shared, LeastSquares* problem);
+
 struct FactorGraphOptions {
   // Add into this problem (outliving the graph) instead of the graph's own.
   LeastSquares* problem = nullptr;

@@ -52,8 +52,24 @@ Status JointProblem::Build(const Setup& setup,
                            const std::vector<CalibrationLog>& logs,
                            const std::vector<SharedBlock>& shared_blocks,
                            const std::set<int>& held, const JointProblem* warm,
-                           int num_threads, Progress* progress) {
+                           const FleetShare& share, int num_threads,
+                           Progress* progress) {
   const bool warm_ok = warm != nullptr && warm->graphs_.size() == logs.size();
+  first_log_ = share.first_log;
+  const int num_logs =
+      share.num_logs > 0 ? share.num_logs : static_cast<int>(logs.size());
+  problem_.source_names.resize(num_logs);
+  // The shared blocks of every rank's logs, first and alike everywhere.
+  std::vector<char> has_rows(setup.sensors.size(), 0);
+  for (const CalibrationLog& log : logs) {
+    for (const Measurement& m : log.rows) has_rows[m.sensor] = 1;
+  }
+  for (const SharedBlock& b : shared_blocks) {
+    if (FirstRankWith(share.exchange, has_rows[b.sensor] != 0) >= 0) {
+      AddSharedBlock(setup, b.sensor, b.is_scale, /*source=*/0, &shared_,
+                     &problem_);
+    }
+  }
   if (warm_ok) {
     for (const SharedBlock& b : shared_blocks) {
       const std::vector<double>& from =
@@ -76,7 +92,7 @@ Status JointProblem::Build(const Setup& setup,
     FactorGraphOptions o;
     o.problem = &problem_;
     o.shared = &shared_;
-    o.source = static_cast<int>(i);
+    o.source = first_log_ + static_cast<int>(i);
     if (log.has_truth) {
       o.extra_times = TruthStateTimes(log.truth, setup.prior_t, log.rows);
     }
@@ -126,7 +142,7 @@ Status JointProblem::Build(const Setup& setup,
     const FactorGraph& g = *graphs_[i];
     for (const GatedMeasurement& m : gated[i]) {
       GatedRow row;
-      row.source = static_cast<int>(i);
+      row.source = first_log_ + static_cast<int>(i);
       row.row = g.measurements[m.measurement].row;
       row.line = logs[i].rows[row.row].line;
       row.sensor = g.measurements[m.measurement].sensor;
@@ -137,9 +153,9 @@ Status JointProblem::Build(const Setup& setup,
     for (int m : gated_measurements_[i]) {
       problem_.residual(g.measurements[m].residual).active = false;
     }
-    VLOG(1) << "log " << i + 1 << "/" << logs.size() << " " << logs[i].path
-            << ": " << logs[i].rows.size() << " rows, " << g.num_states()
-            << " states";
+    VLOG(1) << "log " << first_log_ + i + 1 << "/" << num_logs << " "
+            << logs[i].path << ": " << logs[i].rows.size() << " rows, "
+            << g.num_states() << " states";
   }
   if (warm_ok) gated_ = warm->gated_;
   for (int h : held) {

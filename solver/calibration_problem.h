@@ -42,10 +42,22 @@ class JointProblem {
   // left out, once and for all: warm's verdicts are kept. The shared blocks
   // in `held` are held at their prior's mean. The logs are started on up to
   // num_threads threads (the start does not depend on the count).
+  //
+  // The shared blocks any log of the fleet (every rank's) has rows of come
+  // first, in shared_blocks' order, with their priors: the same on every
+  // rank. Each log's blocks and residuals carry its index in the fleet
+  // (share.first_log + i) as their source.
   Status Build(const Setup& setup, const std::vector<CalibrationLog>& logs,
                const std::vector<SharedBlock>& shared_blocks,
                const std::set<int>& held, const JointProblem* warm,
-               int num_threads, Progress* progress);
+               const FleetShare& share, int num_threads, Progress* progress);
+
+  // The graph of the fleet's log `source`, or null if it is on another rank.
+  const FactorGraph* GraphOf(int source) const {
+    const int i = source - first_log_;
+    return i >= 0 && i < static_cast<int>(graphs_.size()) ? graphs_[i].get()
+                                                          : nullptr;
+  }
 
   // The problem block of a shared block, or -1 if no log has rows of it.
   int Block(const SharedBlock& b) const;
@@ -65,6 +77,7 @@ class JointProblem {
   LeastSquares problem_;
   SharedParameters shared_;
   std::vector<std::unique_ptr<FactorGraph>> graphs_;
+  int first_log_ = 0;
   std::vector<StateConstraints> constraints_;
   // Per log: the measurements its filter gated (indices into its graph's
   // measurements as built).

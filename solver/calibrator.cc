@@ -30,6 +30,32 @@ std::string Join(const std::vector<std::string>& parts,
   return out;
 }
 
+// Every rank's gated rows, in rank (so log) order.
+GatedRows GatherGatedRows(const Exchange* exchange, const GatedRows& mine,
+                          int num_sensors) {
+  if (exchange == nullptr || exchange->size() == 1) return mine;
+  std::vector<double> values, all;
+  for (const GatedRow& r : mine.rows()) {
+    values.insert(values.end(),
+                  {static_cast<double>(r.source), static_cast<double>(r.row),
+                   static_cast<double>(r.line), static_cast<double>(r.sensor),
+                   r.nis, r.threshold});
+  }
+  exchange->AllGather(values, &all);
+  GatedRows out(num_sensors);
+  for (size_t i = 0; i + 6 <= all.size(); i += 6) {
+    GatedRow r;
+    r.source = static_cast<int>(all[i]);
+    r.row = static_cast<int>(all[i + 1]);
+    r.line = static_cast<int>(all[i + 2]);
+    r.sensor = static_cast<int>(all[i + 3]);
+    r.nis = all[i + 4];
+    r.threshold = all[i + 5];
+    out.Add(r);
+  }
+  return out;
+}
+
 // One solve and its analysis.
 struct Pass {
   std::unique_ptr<JointProblem> jp;
@@ -52,18 +78,19 @@ struct Pass {
 // undetermined is named in rank_deficient_logs.
 Status LogsOnlyCovariances(JointProblem& jp,
                            const std::vector<SharedBlock>& shared_blocks,
-                           int num_threads, Pass* pass) {
+                           int num_threads, const Exchange* exchange,
+                           Pass* pass) {
   LeastSquares& problem = jp.problem();
   std::vector<double> weights(problem.num_residual_blocks(), 1.0);
   for (const auto& g : jp.graphs()) weights[g->prior] = 0.0;
   std::vector<int> order = pass->order;
   for (;;) {
-    const Ordering ordering(problem, order, num_threads);
+    const Ordering ordering(problem, order, num_threads, exchange);
     BlockQr qr(ordering.sizes(), ordering.partition());
     double cost = 0.0;
     const EvaluationFault f =
         Linearize(problem, ordering, &qr, &cost, &weights);
-    if (f.failed()) return problem.Fault(f.residual, f.what);
+    if (f.failed()) return FaultStatus(problem, ordering, f);
     int bad = -1, component = 0;
     if (qr.Factorize(nullptr, &bad, &component)) {
       std::vector<Eigen::MatrixXd> covs;
@@ -76,26 +103,31 @@ Status LogsOnlyCovariances(JointProblem& jp,
       }
       return Status::Ok();
     }
-    const int block = ordering.block(bad);
+    // The block is on qr.failed_rank() (-1 here if another rank's; a
+    // shared block is every rank's), which decides for all.
+    const int block = bad >= 0 ? ordering.block(bad) : -1;
     bool handled = false;
-    for (size_t i = 0; i < shared_blocks.size() && !handled; ++i) {
+    for (size_t i = 0; i < shared_blocks.size() && !handled && block >= 0;
+         ++i) {
       if (jp.Block(shared_blocks[i]) != block) continue;
       pass->rank_deficient_logs.insert(static_cast<int>(i));
       order.erase(std::find(order.begin(), order.end(), block));
       handled = true;
     }
-    const int source = problem.parameter(block).source;
+    const FactorGraph* log =
+        block >= 0 ? jp.GraphOf(problem.parameter(block).source) : nullptr;
     if (!handled && problem.parameter(block).kind != BlockKind::kBias &&
-        problem.parameter(block).kind != BlockKind::kScale &&
-        source < static_cast<int>(jp.graphs().size()) &&
-        weights[jp.graphs()[source]->prior] == 0.0) {
-      weights[jp.graphs()[source]->prior] = 1.0;
+        problem.parameter(block).kind != BlockKind::kScale && log != nullptr &&
+        weights[log->prior] == 0.0) {
+      weights[log->prior] = 1.0;
       handled = true;
     }
-    if (!handled) {
-      return Status::Error(
-          "calibration: observability: " + problem.Label(block) +
-          " is not determined by the data and priors");
+    if (ValueOf(exchange, qr.failed_rank(), handled ? 1.0 : 0.0) == 0.0) {
+      return Status::Error(TextOf(
+          exchange, qr.failed_rank(),
+          block >= 0 ? "calibration: observability: " + problem.Label(block) +
+                           " is not determined by the data and priors"
+                     : std::string()));
     }
   }
 }
@@ -110,9 +142,11 @@ Status RunPass(const Setup& setup, const std::vector<CalibrationLog>& logs,
   *undetermined = -1;
   pass->jp = std::make_unique<JointProblem>(setup);
   JointProblem& jp = *pass->jp;
+  const Exchange* exchange = options.share.exchange;
   FGS_RETURN_IF_ERROR(jp.Build(setup, logs, shared_blocks, held,
                                warm != nullptr ? warm->jp.get() : nullptr,
-                               options.num_threads, options.progress));
+                               options.share, options.num_threads,
+                               options.progress));
   const std::vector<int> states = jp.StateBlocks();
   pass->order = states;
   for (size_t i = 0; i < shared_blocks.size(); ++i) {
@@ -126,6 +160,15 @@ Status RunPass(const Setup& setup, const std::vector<CalibrationLog>& logs,
   so.num_threads = options.num_threads;
   so.progress = options.progress;
   so.scale_log_det = options.scale_log_det;
+  so.exchange = exchange;
+  {
+    double rows = 0.0, counts[2];
+    for (const CalibrationLog& log : logs) rows += log.rows.size();
+    SumOverParts(exchange, 2, {static_cast<double>(logs.size()), rows},
+                 {0.0, 0.0}, counts);
+    so.logs = static_cast<int>(counts[0]);
+    so.rows = counts[1];
+  }
   const Status s = SolveInStages(&jp.problem(),
                                  warm == nullptr ? states : std::vector<int>(),
                                  pass->order, so, &pass->solved);
@@ -147,7 +190,8 @@ Status RunPass(const Setup& setup, const std::vector<CalibrationLog>& logs,
   if (!solved.converged) {
     LOG(WARNING) << "the solver " << solved.message;
   }
-  const Ordering ordering(jp.problem(), pass->order, options.num_threads);
+  const Ordering ordering(jp.problem(), pass->order, options.num_threads,
+                          exchange);
   pass->cov.assign(shared_blocks.size(), Eigen::MatrixXd());
   pass->logs_cov.assign(shared_blocks.size(), Eigen::MatrixXd());
   for (size_t i = 0; i < shared_blocks.size(); ++i) {
@@ -163,7 +207,8 @@ Status RunPass(const Setup& setup, const std::vector<CalibrationLog>& logs,
     FGS_RETURN_IF_ERROR(EstimateNoise(setup, graphs, ordering,
                                       *solved.factorization, &pass->noise));
   }
-  return LogsOnlyCovariances(jp, shared_blocks, options.num_threads, pass);
+  return LogsOnlyCovariances(jp, shared_blocks, options.num_threads, exchange,
+                             pass);
 }
 
 // The largest change of a noise std in one round, in units of its own
@@ -277,6 +322,13 @@ Status Calibrate(const Setup& setup, const std::vector<CalibrationLog>& logs,
   const std::vector<SharedBlock> shared_blocks = FindSharedBlocks(setup);
   FGS_RETURN_IF_ERROR(CheckCalibrationTargets(setup));
   if (logs.empty()) return Status::Error("no logs to calibrate from");
+  const Exchange* exchange = options.share.exchange;
+  if (exchange != nullptr && exchange->size() > 1 &&
+      (options.use_ceres || options.scale_log_det)) {
+    return Status::Error(
+        "calibration: --solver=ceres and --marginal_scales run in one "
+        "process only, not on several MPI ranks");
+  }
 
   Setup work = setup;
   std::set<int> held;
@@ -338,10 +390,17 @@ Status Calibrate(const Setup& setup, const std::vector<CalibrationLog>& logs,
   result->converged = pass->solved.converged;
   result->message = pass->solved.message;
   result->fit = pass->fit;
-  result->gated = jp.gated();
-  for (const auto& g : jp.graphs()) result->num_states += g->num_states();
-  for (const CalibrationLog& log : logs)
-    result->num_rows += static_cast<int>(log.rows.size());
+  result->gated = GatherGatedRows(exchange, jp.gated(),
+                                  static_cast<int>(setup.sensors.size()));
+  double counts[2] = {0.0, 0.0};
+  for (const auto& g : jp.graphs()) counts[0] += g->num_states();
+  for (const CalibrationLog& log : logs) counts[1] += log.rows.size();
+  {
+    double sums[2];
+    SumOverParts(exchange, 2, {counts[0], counts[1]}, {0.0, 0.0}, sums);
+    result->num_states = static_cast<int>(sums[0]);
+    result->num_rows = static_cast<int>(sums[1]);
+  }
   for (size_t i = 0; i < shared_blocks.size(); ++i) {
     const SharedBlock& b = shared_blocks[i];
     if (!b.target) continue;

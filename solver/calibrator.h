@@ -52,6 +52,7 @@
 #include "problems/setup.h"
 #include "problems/status.h"
 #include "problems/trajectory.h"
+#include "solver/core/exchange.h"
 #include "solver/core/fit_report.h"
 #include "solver/core/gate.h"
 #include "solver/core/progress.h"
@@ -82,6 +83,18 @@ Status LoadCalibrationLogs(const Setup& setup,
                            const std::vector<std::string>& truth_paths,
                            std::vector<CalibrationLog>* logs);
 
+// This process's share of a fleet calibrated by several processes (MPI
+// ranks; core/exchange.h): the logs given to Calibrate are the fleet's logs
+// first_log .. first_log + logs.size() - 1 (of num_logs), and the other
+// ranks hold the rest, a contiguous run each, in rank order. Every rank
+// calls Calibrate alike and gets the same result. The default: every log
+// is here.
+struct FleetShare {
+  const Exchange* exchange = nullptr;
+  int first_log = 0;
+  int num_logs = 0;  // 0: the logs given
+};
+
 struct CalibratorOptions {
   bool estimate_noise = false;
   // Write the rest when some parameters are not observable: those without
@@ -105,6 +118,8 @@ struct CalibratorOptions {
   int num_threads = 1;
   // Progress lines for long runs (core/progress.h); null: none.
   Progress* progress = nullptr;
+  // With more than one rank: not with use_ceres or scale_log_det.
+  FleetShare share;
 };
 
 // One calibrated bias or scale.
@@ -151,7 +166,7 @@ struct CalibrationResult {
   int solves = 0;
   int noise_rounds = 0;
   double final_cost = 0.0;
-  int num_states = 0;  // over all logs
+  int num_states = 0;  // over all logs (every rank's)
   int num_rows = 0;
   // Rows that failed their sensor's chi-square gate (SensorSpec::gate) in
   // the first pass's filter of their log, and were left out of the

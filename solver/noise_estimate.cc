@@ -75,15 +75,28 @@ Status EstimateNoise(const Setup& setup,
   const size_t num_sensors = setup.sensors.size();
   noise->assign(num_sensors, NoiseEstimate());
   std::vector<Sums> sums(num_sensors);
+  std::vector<int> dims(num_sensors);
   for (size_t s = 0; s < num_sensors; ++s) {
     const int d = setup.sensors[s].type->dim;
+    dims[s] = d;
     sums[s].scatter = sums[s].whitened_scatter = sums[s].leverage =
         Eigen::MatrixXd::Zero(d, d);
     (*noise)[s].sensor = setup.sensors[s].name;
     (*noise)[s].old_R = setup.sensors[s].R;
   }
+  // Per log, then summed over the logs in order (every rank's): per sensor
+  // its rows, effective parameters, bridge and the three d x d sums.
+  auto width = [&](size_t s) { return 3 + 3 * dims[s] * dims[s]; };
+  size_t per_log = 0;
+  for (size_t s = 0; s < num_sensors; ++s) per_log += width(s);
+  std::vector<std::vector<double>> mine;
+  Status status;
   for (const FactorGraph* g : graphs) {
+    if (!status.ok()) break;
     const LeastSquares& problem = *g->problem;
+    std::vector<double> log(per_log, 0.0);
+    std::vector<size_t> at(num_sensors, 0);
+    for (size_t s = 1; s < num_sensors; ++s) at[s] = at[s - 1] + width(s - 1);
     for (const MeasurementEntry& e : g->measurements) {
       if (!problem.residual(e.residual).active) continue;
       const SensorSpec& spec = setup.sensors[e.sensor];
@@ -91,33 +104,55 @@ Status EstimateNoise(const Setup& setup,
       const Eigen::MatrixXd cov = MeasurementCovariance(setup, spec, e.dt);
       Eigen::MatrixXd sqrt_info;
       if (!SqrtInformation(cov, &sqrt_info)) {
-        return Status::Error("calibration: the noise of sensor '" + spec.name +
-                             "' is not positive definite");
+        status = Status::Error("calibration: the noise of sensor '" +
+                               spec.name + "' is not positive definite");
+        break;
       }
       Eigen::VectorXd r;
       const Eigen::MatrixXd jsj =
           Leverage(problem, ordering, qr, e.residual, &r);
       if (r.size() != m) {
-        return problem.Fault(e.residual,
-                             "calibration: the residual is not finite at the "
-                             "solution");
+        status = problem.Fault(e.residual,
+                               "calibration: the residual is not finite at the "
+                               "solution");
+        break;
       }
-      NoiseEstimate& n = (*noise)[e.sensor];
-      n.effective_parameters += jsj.trace();
-      ++n.rows;
       // Back to the sensor's units: e = L^-1 r.
       const Eigen::MatrixXd l_inv =
           sqrt_info.triangularView<Eigen::Upper>().solve(
               Eigen::MatrixXd::Identity(m, m));
       const Eigen::VectorXd u = l_inv * r;
-      Sums& sum = sums[e.sensor];
-      sum.scatter += u * u.transpose();
-      sum.whitened_scatter += r * r.transpose();
-      sum.leverage += jsj;
+      double* out = &log[at[e.sensor]];
+      out[0] += 1.0;
+      out[1] += jsj.trace();
       if (m == 1) {
         const double b = cov(0, 0) - spec.R(0, 0);  // the motion model's share
-        sum.bridge += b * (1.0 - jsj(0, 0));
+        out[2] += b * (1.0 - jsj(0, 0));
       }
+      Eigen::Map<Eigen::MatrixXd>(out + 3, m, m) += u * u.transpose();
+      Eigen::Map<Eigen::MatrixXd>(out + 3 + m * m, m, m) += r * r.transpose();
+      Eigen::Map<Eigen::MatrixXd>(out + 3 + 2 * m * m, m, m) += jsj;
+    }
+    mine.push_back(std::move(log));
+  }
+  FGS_RETURN_IF_ERROR(AgreeOnStatus(ordering.exchange(), status));
+  std::vector<std::vector<double>> all;
+  GatherSegments(ordering.exchange(), mine, &all);
+  for (const std::vector<double>& log : all) {
+    size_t at = 0;
+    for (size_t s = 0; s < num_sensors; ++s) {
+      const int d = dims[s];
+      const double* in = &log[at];
+      NoiseEstimate& n = (*noise)[s];
+      n.rows += static_cast<int>(in[0]);
+      n.effective_parameters += in[1];
+      sums[s].bridge += in[2];
+      sums[s].scatter += Eigen::Map<const Eigen::MatrixXd>(in + 3, d, d);
+      sums[s].whitened_scatter +=
+          Eigen::Map<const Eigen::MatrixXd>(in + 3 + d * d, d, d);
+      sums[s].leverage +=
+          Eigen::Map<const Eigen::MatrixXd>(in + 3 + 2 * d * d, d, d);
+      at += width(s);
     }
   }
   for (size_t s = 0; s < num_sensors; ++s) {

@@ -21,7 +21,8 @@ std::string Num(double v) {
 Status Stage(LeastSquares* problem, const std::vector<int>& blocks,
              const std::string& name, const StagedSolveOptions& options,
              StagedSolveResult* result, std::unique_ptr<BlockQr>* qr) {
-  const Ordering ordering(*problem, blocks, options.num_threads);
+  const Ordering ordering(*problem, blocks, options.num_threads,
+                          options.exchange);
   int ceres_iterations = 0;
   if (options.use_ceres) {
     CeresSolveOptions co;
@@ -44,12 +45,22 @@ Status Stage(LeastSquares* problem, const std::vector<int>& blocks,
   to.max_iterations = options.max_iterations;
   if (options.progress != nullptr && options.progress->enabled()) {
     Progress* progress = options.progress;
-    to.callback = [progress, name](const TrustRegionOptions::Iteration& it) {
+    const double start = progress->elapsed();
+    to.callback = [progress, name, start,
+                   &options](const TrustRegionOptions::Iteration& it) {
       progress->Update(name, [&]() {
-        return "iteration " + std::to_string(it.iteration) + ", cost " +
-               Num(it.cost) +
-               (it.decrement >= 0.0 ? ", Newton decrement " + Num(it.decrement)
-                                    : std::string());
+        std::string line =
+            "iteration " + std::to_string(it.iteration) + ", cost " +
+            Num(it.cost) +
+            (it.decrement >= 0.0 ? ", Newton decrement " + Num(it.decrement)
+                                 : std::string());
+        const double seconds = progress->elapsed() - start;
+        if (options.logs > 0 && seconds > 0.0) {
+          // Each iteration evaluates every row at least once.
+          line += ", " + std::to_string(options.logs) + " logs, " +
+                  Num(options.rows * it.iteration / seconds) + " rows/s";
+        }
+        return line;
       });
     };
   }
@@ -73,14 +84,11 @@ Status Covariances(LeastSquares* problem, const Ordering& ordering,
     *qr = std::make_unique<BlockQr>(ordering.sizes(), ordering.partition());
     double c = 0.0;
     const EvaluationFault g = Linearize(*problem, ordering, qr->get(), &c);
-    if (g.failed()) return problem->Fault(g.residual, g.what);
+    if (g.failed()) return FaultStatus(*problem, ordering, g);
     int bad = -1, component = 0;
     if (!(*qr)->Factorize(nullptr, &bad, &component)) {
-      result->undetermined_block = ordering.block(bad);
-      return Status::Error(problem->Label(ordering.block(bad)) +
-                           " is not determined by the data and priors "
-                           "(component " +
-                           std::to_string(component + 1) + ")");
+      return UndeterminedStatus(*problem, ordering, **qr, bad, component,
+                                &result->undetermined_block);
     }
   }
   (*qr)->MarginalCovariances(&result->covariances);
@@ -97,10 +105,10 @@ Status SolveInStages(LeastSquares* problem, const std::vector<int>& first,
                      const StagedSolveOptions& options,
                      StagedSolveResult* result) {
   *result = StagedSolveResult();
-  const Ordering ordering(*problem, all, options.num_threads);
+  const Ordering ordering(*problem, all, options.num_threads, options.exchange);
   double cost = 0.0;
   const EvaluationFault f = EvaluateCost(*problem, ordering, &cost);
-  if (f.failed()) return problem->Fault(f.residual, f.what);
+  if (f.failed()) return FaultStatus(*problem, ordering, f);
   result->initial_cost = cost;
   std::unique_ptr<BlockQr> qr;
   if (!first.empty() && first.size() != all.size()) {

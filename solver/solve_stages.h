@@ -20,6 +20,7 @@
 #include "problems/least_squares.h"
 #include "problems/status.h"
 #include "solver/core/block_qr.h"
+#include "solver/core/exchange.h"
 #include "solver/core/progress.h"
 
 namespace fgs {
@@ -36,6 +37,13 @@ struct StagedSolveOptions {
   // (the default): the joint maximum over states and scales.
   bool scale_log_det = false;
   Progress* progress = nullptr;
+  // For the progress lines: the logs and rows solved (every rank's); 0:
+  // not shown.
+  int logs = 0;
+  double rows = 0.0;
+  // The other ranks' logs (core/exchange.h); null: every log is here. Not
+  // with use_ceres or scale_log_det.
+  const Exchange* exchange = nullptr;
 };
 
 struct StagedSolveResult {

@@ -36,3 +36,25 @@ foreach(source ${FGS_TEST_SOURCES})
                        PROPERTIES TIMEOUT 600 LABELS "${labels}")
 endforeach()
 
+
+# fgs_calibrate under mpirun (tests/fleet_mpi_test.sh): the same answer on
+# 1, 2 and 3 ranks, and faults on any rank. Leak checks off: OpenMPI's own
+# allocations at exit are not this project's.
+if(FGS_WITH_MPI AND FGS_MPIEXEC)
+  foreach(pair
+      "same_answer:SameAnswerOnOneTwoAndThreeRanksAndThreads"
+      "presence:ASensorOnlyAnotherRanksLogsHaveIsCalibratedAlike"
+      "bad_row:ABadRowOnAnyRankFailsTheRunNamingIt"
+      "dead_rank:ADeadRankFailsTheRunAndWritesNothing")
+    string(REPLACE ":" ";" parts ${pair})
+    list(GET parts 0 case)
+    list(GET parts 1 name)
+    add_test(NAME FleetMpi.${name}
+             COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/fleet_mpi_test.sh
+                     ${PROJECT_BINARY_DIR} ${PROJECT_SOURCE_DIR}
+                     ${FGS_MPIEXEC} ${case})
+    set_tests_properties(FleetMpi.${name} PROPERTIES
+      TIMEOUT 600 LABELS mpi
+      ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0")
+  endforeach()
+endif()

@@ -463,6 +463,7 @@ TEST(BlockQrPartition, SameFactorisationBitForBitAtEveryThreadCount) {
     const Eigen::VectorXd step = reference.Step();
     std::vector<Eigen::MatrixXd> covs;
     reference.MarginalCovariances(&covs);
+    double z2_one_thread = 0.0;
     for (int threads : {1, 2, 3}) {
       SCOPED_TRACE("threads " + std::to_string(threads) +
                    (d != nullptr ? ", damped" : ""));
@@ -474,7 +475,13 @@ TEST(BlockQrPartition, SameFactorisationBitForBitAtEveryThreadCount) {
           (qr.ColumnNorms2() - reference.ColumnNorms2()).cwiseAbs().maxCoeff(),
           1e-13 * reference.ColumnNorms2().maxCoeff());
       ASSERT_TRUE(Factorize(&qr, d).ok);
-      EXPECT_EQ(qr.SquaredZ(), reference.SquaredZ());
+      // |z|^2 is summed part by part (so that it is the same over MPI
+      // ranks): the same bits at every thread count, and to rounding the
+      // one pass's.
+      if (threads == 1) z2_one_thread = qr.SquaredZ();
+      EXPECT_EQ(qr.SquaredZ(), z2_one_thread);
+      EXPECT_NEAR(qr.SquaredZ(), reference.SquaredZ(),
+                  1e-14 * reference.SquaredZ());
       const Eigen::VectorXd s = qr.Step();
       for (int i = 0; i < s.size(); ++i) EXPECT_EQ(s[i], step[i]) << i;
       std::vector<Eigen::MatrixXd> c;

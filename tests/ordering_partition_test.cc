@@ -1,7 +1,7 @@
 // The partition an Ordering finds (solver/core/linearizer.h): one segment
 // per log's run of blocks, the constant biases and scales at the end as the
 // tail, segments joined where a residual spans two logs, and each residual
-// in the part of its first ordered block. A wrong partition would put rows
+// of a log in its log's segment. A wrong partition would put rows
 // of two logs in one segment's storage, or a log's rows in another's.
 
 #include <vector>
@@ -38,9 +38,11 @@ struct Problem {
     const int i = ls.num_parameter_blocks();
     return ls.AddParameterBlock(&values[i], 1, tag);
   }
-  int Residual(const std::vector<int>& blocks) {
+  int Residual(const std::vector<int>& blocks, int source = 0) {
+    ResidualBlock tag;
+    tag.source = source;
     return ls.AddResidualBlock(new Row(static_cast<int>(blocks.size())),
-                               nullptr, blocks, ResidualBlock());
+                               nullptr, blocks, tag);
   }
 };
 
@@ -99,13 +101,47 @@ TEST(OrderingPartition, OneLogWithoutConstantsIsOneSegmentWithoutTail) {
   EXPECT_EQ(ordering.partition().tail_begin, 4);
   EXPECT_EQ(ordering.num_parts(), 2);
   EXPECT_TRUE(ordering.part_residuals(1).empty());
-  // Only constants: one segment of them all.
+  // Only constants: an empty segment, and the tail of them all (the shape
+  // every MPI rank has, whatever its logs hold).
   Problem q;
   const std::vector<int> constants = {q.Block(BlockKind::kBias, 0),
                                       q.Block(BlockKind::kScale, 0)};
   const Ordering only(q.ls, constants);
-  EXPECT_EQ(only.partition().tail_begin, 2);
+  EXPECT_EQ(only.partition().segment_begin, std::vector<int>{0});
+  EXPECT_EQ(only.partition().tail_begin, 0);
   EXPECT_EQ(only.num_parts(), 2);
+}
+
+// A log's rows stay with the log, also where its states are held (a full
+// truth): on its held state and the shared bias, a row's first ordered
+// block is the tail's, but on an MPI rank the row must be eliminated and
+// summed with its log, once, and the tail's rows must be every rank's
+// alike. A log with no ordered block gets an empty segment, in log order.
+TEST(OrderingPartition, ALogsRowsOnHeldStatesStayWithTheLog) {
+  Problem p;
+  std::vector<int> order;
+  order.push_back(p.Block(BlockKind::kState, 0));
+  order.push_back(p.Block(BlockKind::kState, 0));
+  const int held0 = p.Block(BlockKind::kState, 0);
+  const int held1 = p.Block(BlockKind::kState, 1);  // log 1: all held
+  order.push_back(p.Block(BlockKind::kState, 2));
+  const int held2 = p.Block(BlockKind::kState, 2);
+  const int bias = p.Block(BlockKind::kBias, 0);
+  order.push_back(bias);
+  const int log1_row = p.Residual({held1, bias}, 1);
+  const int log1_constant = p.Residual({held1}, 1);
+  const int log2_row = p.Residual({held2, bias}, 2);
+  const int log0_constant = p.Residual({held0}, 0);
+  const int prior = p.Residual({bias}, 0);
+  const Ordering ordering(p.ls, order);
+  EXPECT_EQ(ordering.partition().segment_begin, (std::vector<int>{0, 2, 2}));
+  EXPECT_EQ(ordering.partition().tail_begin, 3);
+  ASSERT_EQ(ordering.num_parts(), 4);
+  EXPECT_EQ(ordering.part_residuals(0), std::vector<int>{log0_constant});
+  EXPECT_EQ(ordering.part_residuals(1),
+            (std::vector<int>{log1_row, log1_constant}));
+  EXPECT_EQ(ordering.part_residuals(2), std::vector<int>{log2_row});
+  EXPECT_EQ(ordering.part_residuals(3), std::vector<int>{prior});
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 
 #include "Eigen/QR"
 #include "glog/logging.h"
+#include "solver/core/exchange.h"
 #include "solver/core/parallel_for.h"
 
 namespace fgs {
@@ -56,6 +57,7 @@ void HouseholderInPlace(int rows, int size, int cols, double* a) {
 BlockQr::BlockQr(std::vector<int> block_sizes, BlockPartition partition)
     : sizes_(std::move(block_sizes)),
       num_threads_(std::max(1, partition.num_threads)),
+      exchange_(partition.exchange),
       head_(sizes_.size(), -1),
       tail_(sizes_.size(), -1),
       row_begin_(sizes_.size(), 0),
@@ -108,6 +110,7 @@ void BlockQr::Clear() {
     part.r_data.clear();
     part.has_input_marks = false;
     part.to_tail.clear();
+    part.direct.clear();
     std::fill(part.tail_norm2.begin(), part.tail_norm2.end(), 0.0);
   }
   std::fill(head_.begin(), head_.end(), -1);
@@ -121,14 +124,19 @@ void BlockQr::Clear() {
 
 void BlockQr::Seal() const {
   if (sealed_) return;
-  // The segments' rows on the tail's columns, in segment order.
+  // The segments' rows on the tail's columns, in segment order (every
+  // rank's), then the tail's own.
   const int t = offsets_[tail_begin_];
-  for (int p = 0; p + 1 < num_parts(); ++p) {
-    std::vector<double>& norm2 = parts_[p].tail_norm2;
-    for (size_t c = 0; c < norm2.size(); ++c) {
-      column_norm2_[t + c] += norm2[c];
-      norm2[c] = 0.0;
+  const int k = dim() - t;
+  if (k > 0) {
+    std::vector<double> segments,
+        own(column_norm2_.data() + t, column_norm2_.data() + dim());
+    for (int p = 0; p + 1 < num_parts(); ++p) {
+      std::vector<double>& norm2 = parts_[p].tail_norm2;
+      segments.insert(segments.end(), norm2.begin(), norm2.end());
+      std::fill(norm2.begin(), norm2.end(), 0.0);
     }
+    SumOverParts(exchange_, k, segments, own, column_norm2_.data() + t);
   }
   input_first_.assign(num_parts() + 1, 0);
   for (int p = 0; p < num_parts(); ++p) {
@@ -158,7 +166,7 @@ void BlockQr::Restart(Part* part) {
   std::fill(tail_.begin() + part->begin, tail_.begin() + part->end, -1);
   for (size_t g = 0; g < part->groups.size(); ++g) {
     part->groups[g].next = -1;
-    Push(part, static_cast<int>(g));
+    if (!part->groups[g].direct) Push(part, static_cast<int>(g));
   }
 }
 
@@ -197,7 +205,7 @@ Eigen::Map<const Eigen::MatrixXd> BlockQr::EntryMatrix(int j, int e) const {
 
 void BlockQr::AddRows(const std::vector<int>& blocks,
                       const std::vector<const double*>& jacobians,
-                      const double* r, int m, int tag) {
+                      const double* r, int m, int tag, int part_index) {
   CHECK_EQ(blocks.size(), jacobians.size());
   if (blocks.empty()) return;
   // The distinct blocks, ascending (a block given twice has its Jacobians
@@ -214,18 +222,25 @@ void BlockQr::AddRows(const std::vector<int>& blocks,
   const int num_distinct = static_cast<int>(
       std::unique(distinct, distinct + blocks.size()) - distinct);
   CHECK(!sealed_) << "rows added after FinishRows or a factorisation";
-  const int p = part_of_block_[distinct[0]];
+  const int p = part_index >= 0 ? part_index : part_of_block_[distinct[0]];
   Part* part = &parts_[p];
   const bool in_segment = p + 1 < num_parts();
+  // A segment's rows on the tail alone: passed on as they are.
+  const bool direct = in_segment && distinct[0] >= tail_begin_;
   if (in_segment) {
+    CHECK(direct || part_of_block_[distinct[0]] == p)
+        << "rows given to a part that does not hold their first block";
     CHECK(part_of_block_[distinct[num_distinct - 1]] == p ||
           distinct[num_distinct - 1] >= tail_begin_)
         << "a row group across two segments of the partition";
+  } else {
+    CHECK_GE(distinct[0], tail_begin_) << "tail rows on a segment's block";
   }
   int width = 0;
   for (int k = 0; k < num_distinct; ++k) width += sizes_[distinct[k]];
   const int g = NewGroup(part, distinct, num_distinct, m, width);
   part->groups[g].tag = tag;
+  part->groups[g].direct = direct;
   double* a = &part->data[part->groups[g].data_at];  // column-major, zeroed
   auto column_of = [&](int block) {
     int col = 0;
@@ -259,14 +274,19 @@ void BlockQr::AddRows(const std::vector<int>& blocks,
       }
     }
   }
-  Push(part, g);
+  if (direct) {
+    part->direct.push_back(g);
+  } else {
+    Push(part, g);
+  }
 }
 
 bool BlockQr::Eliminate(Part* part, const double* damping, int* bad_block,
                         int* bad_component) {
   part->entries.clear();
   part->r_data.clear();
-  part->to_tail.clear();
+  // Its rows on the tail alone first, then what eliminating leaves there.
+  part->to_tail = part->direct;
   z_.segment(offsets_[part->begin], offsets_[part->end] - offsets_[part->begin])
       .setZero();
   const bool is_segment = part != &parts_.back();
@@ -414,27 +434,22 @@ bool BlockQr::Factorize(const double* damping, int* bad_block,
       CHECK_GE(bad[s], 0);
     }
   });
-  // The first block that failed, in block order, as one pass would find.
-  for (int s = 0; s < segments; ++s) {
-    if (bad[s] < 0) continue;
-    if (bad_block != nullptr) *bad_block = bad[s];
-    if (bad_component != nullptr) *bad_component = component[s];
+  // The first block that failed, in block order, as one pass would find
+  // (on the first rank with one).
+  int local = -1;
+  for (int s = 0; s < segments && local < 0; ++s) {
+    if (bad[s] >= 0) local = s;
+  }
+  failed_rank_ = FirstRankWith(exchange_, local >= 0);
+  if (failed_rank_ >= 0) {
+    const bool mine = exchange_ == nullptr || exchange_->rank() == failed_rank_;
+    if (bad_block != nullptr) *bad_block = mine ? bad[local] : -1;
+    if (bad_component != nullptr) *bad_component = mine ? component[local] : 0;
     return false;
   }
+  failed_rank_ = 0;
+  StackOnTail();
   Part* tail = &parts_.back();
-  Restart(tail);
-  for (int s = 0; s < segments; ++s) {
-    const Part& from = parts_[s];
-    for (int g : from.to_tail) {
-      const Group& group = from.groups[g];
-      const int copy = NewGroup(tail, &from.group_blocks[group.blocks_at],
-                                group.num_blocks, group.rows, group.width);
-      std::copy_n(&from.data[group.data_at],
-                  static_cast<size_t>(group.rows) * (group.width + 1),
-                  &tail->data[tail->groups[copy].data_at]);
-      Push(tail, copy);
-    }
-  }
   int tail_bad = -1, tail_component = 0;
   if (!Eliminate(tail, damping, &tail_bad, &tail_component)) {
     if (bad_block != nullptr) *bad_block = tail_bad;
@@ -445,9 +460,87 @@ bool BlockQr::Factorize(const double* damping, int* bad_block,
   return true;
 }
 
+void BlockQr::StackOnTail() {
+  Part* tail = &parts_.back();
+  Restart(tail);
+  const int segments = num_parts() - 1;
+  auto add = [&](const int* blocks, int num_blocks, int rows, int width,
+                 const double* data) {
+    const int copy = NewGroup(tail, blocks, num_blocks, rows, width);
+    std::copy_n(data, static_cast<size_t>(rows) * (width + 1),
+                &tail->data[tail->groups[copy].data_at]);
+    Push(tail, copy);
+  };
+  if (exchange_ == nullptr || exchange_->size() == 1) {
+    for (int s = 0; s < segments; ++s) {
+      const Part& from = parts_[s];
+      for (int g : from.to_tail) {
+        const Group& group = from.groups[g];
+        add(&from.group_blocks[group.blocks_at], group.num_blocks, group.rows,
+            group.width, &from.data[group.data_at]);
+      }
+    }
+    return;
+  }
+  // Every rank's segments' groups, packed as: the group count, then per
+  // group its block count, its blocks (from the tail's first), rows, width
+  // and [J r].
+  std::vector<std::vector<double>> mine(segments), all;
+  for (int s = 0; s < segments; ++s) {
+    const Part& from = parts_[s];
+    std::vector<double>& out = mine[s];
+    out.push_back(static_cast<double>(from.to_tail.size()));
+    for (int g : from.to_tail) {
+      const Group& group = from.groups[g];
+      out.push_back(group.num_blocks);
+      for (int k = 0; k < group.num_blocks; ++k) {
+        out.push_back(from.group_blocks[group.blocks_at + k] - tail_begin_);
+      }
+      out.push_back(group.rows);
+      out.push_back(group.width);
+      const double* d = &from.data[group.data_at];
+      out.insert(out.end(), d,
+                 d + static_cast<size_t>(group.rows) * (group.width + 1));
+    }
+  }
+  GatherSegments(exchange_, mine, &all);
+  std::vector<int> blocks;
+  for (const std::vector<double>& in : all) {
+    size_t at = 0;
+    const int groups = static_cast<int>(in[at++]);
+    for (int g = 0; g < groups; ++g) {
+      const int num_blocks = static_cast<int>(in[at++]);
+      blocks.resize(num_blocks);
+      for (int k = 0; k < num_blocks; ++k) {
+        blocks[k] = tail_begin_ + static_cast<int>(in[at++]);
+      }
+      const int rows = static_cast<int>(in[at++]);
+      const int width = static_cast<int>(in[at++]);
+      add(blocks.data(), num_blocks, rows, width, &in[at]);
+      at += static_cast<size_t>(rows) * (width + 1);
+    }
+  }
+}
+
 double BlockQr::SquaredZ() const {
   CHECK(factorized_);
-  return z_.squaredNorm();
+  // Part by part: each rank's segments' share, then the tail's.
+  const int parts = num_parts();
+  std::vector<double> segments(parts - 1);
+  for (int p = 0; p + 1 < parts; ++p) {
+    const Part& part = parts_[p];
+    segments[p] = z_.segment(offsets_[part.begin],
+                             offsets_[part.end] - offsets_[part.begin])
+                      .squaredNorm();
+  }
+  const Part& tail = parts_.back();
+  const std::vector<double> own(
+      1, z_.segment(offsets_[tail.begin],
+                    offsets_[tail.end] - offsets_[tail.begin])
+             .squaredNorm());
+  double sum = 0.0;
+  SumOverParts(exchange_, 1, segments, own, &sum);
+  return sum;
 }
 
 void BlockQr::BackSubstitute(const Part& part, Eigen::VectorXd* dx) const {

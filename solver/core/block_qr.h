@@ -52,10 +52,18 @@ namespace fgs {
 // tail_begin) and the tail [tail_begin, n). Every row group's blocks lie in
 // one segment and the tail, or in the tail alone. The default: one segment
 // of every block, no tail.
+//
+// With an exchange (core/exchange.h) the segments here are this rank's, the
+// others' are on the other ranks, and the tail is every rank's: the
+// segments' rows on the tail are gathered from every rank in global order,
+// and every rank eliminates the same tail. Factorize, SquaredZ and the
+// column norms are then collective.
+class Exchange;
 struct BlockPartition {
   std::vector<int> segment_begin;  // ascending, from 0; empty: {0}
   int tail_begin = -1;             // -1: n (no tail)
   int num_threads = 1;
+  const Exchange* exchange = nullptr;  // null: every segment is here
 };
 
 class BlockQr {
@@ -84,12 +92,15 @@ class BlockQr {
 
   // Adds m rows r + sum_k J_k dx_{blocks[k]}; jacobians[k] is m x
   // size(blocks[k]), row-major. Blocks may come in any order. tag (e.g. the
-  // residual's index) names the rows for InputRows. Calls for different
-  // parts (the part of the rows' first block) may run on different threads
-  // at once; FinishRows then ends the adding.
+  // residual's index) names the rows for InputRows. part: the part the rows
+  // belong to (-1: that of their first block); rows on tail blocks alone
+  // may belong to a segment (a log's row on its held state and the shared
+  // calibration), which passes them on to the tail as they are. Calls for
+  // different parts may run on different threads at once; FinishRows then
+  // ends the adding.
   void AddRows(const std::vector<int>& blocks,
                const std::vector<const double*>& jacobians, const double* r,
-               int m, int tag = -1);
+               int m, int tag = -1, int part = -1);
   // Ends a round of AddRows (the readers below call it if need be, but not
   // safely from several threads at once).
   void FinishRows();
@@ -98,15 +109,19 @@ class BlockQr {
   // values; null: none). May be called again, with another damping. Fails,
   // with *bad_block and *bad_component (if given) naming it, when block j is
   // not determined by the rows (a diagonal of R_jj below 1e-9 of its
-  // column's norm in the stack, or 1e-12 of its norm over all rows).
+  // column's norm in the stack, or 1e-12 of its norm over all rows). With
+  // an exchange, the block may be another rank's: failed_rank() holds it,
+  // and *bad_block is -1 on every other rank (a tail block: every rank's).
   bool Factorize(const double* damping = nullptr, int* bad_block = nullptr,
                  int* bad_component = nullptr);
+  int failed_rank() const { return failed_rank_; }
 
   // The step dx = -R^-1 z (of the damped problem, if it was damped).
   Eigen::VectorXd Step() const;
-  // |z|^2: twice the decrease of the linearised cost over the step (the
-  // damped cost, if damped). Undamped, it is the squared Newton decrement
-  // g^T H^-1 g: the gradient in the posterior's own scale.
+  // |z|^2 (summed part by part, in order): twice the decrease of the linearised
+  // cost over the step (the damped cost, if damped). Undamped, it is the
+  // squared Newton decrement g^T H^-1 g: the gradient in the posterior's own
+  // scale.
   double SquaredZ() const;
   // The squared norm of each column of J over the rows added.
   const Eigen::VectorXd& ColumnNorms2() const {
@@ -152,6 +167,7 @@ class BlockQr {
     int num_blocks = 0;
     int next = -1;  // the next pending group of the same first block
     int tag = -1;
+    bool direct = false;   // a segment's rows on the tail alone
     size_t blocks_at = 0;  // in group_blocks
     size_t data_at = 0;    // in data
   };
@@ -178,6 +194,7 @@ class BlockQr {
     // A segment's: the groups its elimination left on the tail, and its
     // rows' squared column norms over the tail's columns.
     std::vector<int> to_tail;
+    std::vector<int> direct;  // its input groups on the tail alone
     std::vector<double> tail_norm2;
     // MarginalCovariances' Sigma on the part's rows of R.
     std::vector<double> sigma;
@@ -204,10 +221,15 @@ class BlockQr {
   void Seal() const;
   // The part an input group (a global index) belongs to.
   int PartOfGroup(int group) const;
+  // Copies every segment's rows on the tail (every rank's, with an
+  // exchange) into the tail's pending lists, in segment order.
+  void StackOnTail();
 
   std::vector<int> sizes_;
   std::vector<int> offsets_;
   int num_threads_ = 1;
+  const Exchange* exchange_ = nullptr;
+  int failed_rank_ = 0;
   int tail_begin_ = 0;
   std::vector<int> part_of_block_;
   // mutable: the selected inverse's Sigma, and sealing (FinishRows, done by

@@ -146,11 +146,19 @@ FitReport MakeFitReport(const LeastSquares& problem, const Ordering& ordering,
                   }
                 }
               });
+  // The tail's residuals (the shared calibration's priors) are every
+  // rank's: counted on rank 0 only.
+  const Exchange* exchange = ordering.exchange();
+  const bool distributed = exchange != nullptr && exchange->size() > 1;
+  std::vector<char> skip(n, 0);
+  if (distributed && exchange->rank() != 0) {
+    for (int i : ordering.part_residuals(ordering.num_parts() - 1)) skip[i] = 1;
+  }
   FitReport report;
   std::map<std::string, int> index;
   for (int i = 0; i < n; ++i) {
     const ResidualBlock& res = problem.residual(i);
-    if (!res.active) continue;
+    if (!res.active || skip[i]) continue;
     const std::string name = GroupName(problem, res);
     auto it = index.find(name);
     if (it == index.end()) {
@@ -164,6 +172,44 @@ FitReport MakeFitReport(const LeastSquares& problem, const Ordering& ordering,
     g.residuals += res.cost->num_residuals();
     g.robust = g.robust || res.loss != nullptr;
     g.leverage += leverage[i];
+  }
+  if (distributed) {
+    // Every rank's groups, by name in the order they first came (rank by
+    // rank: the logs' order), their sums added in rank order.
+    std::string names;
+    std::vector<double> values;
+    for (const FitGroup& g : report.groups) {
+      names += g.name + "\n";
+      values.insert(values.end(), {static_cast<double>(g.residuals), g.chi2,
+                                   g.leverage, g.robust ? 1.0 : 0.0});
+    }
+    std::vector<std::string> all_names;
+    std::vector<double> all_values;
+    exchange->AllGatherText(names, &all_names);
+    exchange->AllGather(values, &all_values);
+    report.groups.clear();
+    index.clear();
+    size_t at = 0;
+    for (const std::string& text : all_names) {
+      size_t begin = 0;
+      for (size_t end = text.find('\n'); end != std::string::npos;
+           begin = end + 1, end = text.find('\n', begin)) {
+        const std::string name = text.substr(begin, end - begin);
+        auto it = index.find(name);
+        if (it == index.end()) {
+          it =
+              index.emplace(name, static_cast<int>(report.groups.size())).first;
+          report.groups.emplace_back();
+          report.groups.back().name = name;
+        }
+        FitGroup& g = report.groups[it->second];
+        g.residuals += static_cast<int>(all_values[at]);
+        g.chi2 += all_values[at + 1];
+        g.leverage += all_values[at + 2];
+        g.robust = g.robust || all_values[at + 3] != 0.0;
+        at += 4;
+      }
+    }
   }
   for (FitGroup& g : report.groups) {
     const double dof = g.dof();

@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <climits>
 #include <cmath>
+#include <map>
+#include <set>
 
 #include "factors/angles.h"
 #include "glog/logging.h"
@@ -14,7 +16,7 @@ namespace fgs {
 namespace {
 
 // The tail is the run of constant biases and scales at the end (all of the
-// blocks, if that is all there is: then one segment and no tail); the
+// blocks, if that is all there is: then one empty segment before it); the
 // segments are the runs of one log's (source's) blocks before it, joined
 // where a residual spans two.
 BlockPartition FindPartition(const LeastSquares& problem,
@@ -28,7 +30,6 @@ BlockPartition FindPartition(const LeastSquares& problem,
   };
   int tail = n;
   while (tail > 0 && is_shared(tail - 1)) --tail;
-  if (tail == 0) tail = n;
   std::vector<int> begins(1, 0), segment_of(n, 0);
   for (int i = 1; i < tail; ++i) {
     if (problem.parameter(blocks[i]).source !=
@@ -61,7 +62,7 @@ BlockPartition FindPartition(const LeastSquares& problem,
 }  // namespace
 
 Ordering::Ordering(const LeastSquares& problem, std::vector<int> blocks,
-                   int num_threads)
+                   int num_threads, const Exchange* exchange)
     : blocks_(std::move(blocks)),
       position_(problem.num_parameter_blocks(), -1) {
   offsets_.assign(1, 0);
@@ -74,35 +75,179 @@ Ordering::Ordering(const LeastSquares& problem, std::vector<int> blocks,
     offsets_.push_back(offsets_.back() + sizes_.back());
   }
   partition_ = FindPartition(problem, blocks_, position_, num_threads);
-  // Each residual in the part of its first ordered block (part 0 if none).
+  partition_.exchange = exchange;
+  // Each residual of a log (one with a block that is not shared) in its
+  // log's segment: the segment of its first ordered block, else the one
+  // of its log, made empty for it if the log has no ordered blocks (a log
+  // a full truth holds); a residual of shared blocks alone in the tail.
+  // So each log's rows stay with the log (on its MPI rank), and the tail's
+  // are the same on every rank.
   const int n = static_cast<int>(blocks_.size());
-  std::vector<int> part_of(n, num_parts() - 1);
-  for (int s = 0, i = 0; s + 1 < num_parts(); ++s) {
-    const int end = s + 2 < num_parts() ? partition_.segment_begin[s + 1]
-                                        : partition_.tail_begin;
-    for (; i < end; ++i) part_of[i] = s;
-  }
-  part_residuals_.assign(num_parts(), {});
-  for (int r = 0; r < problem.num_residual_blocks(); ++r) {
+  auto is_shared = [&](int b) {
+    const BlockKind kind = problem.parameter(b).kind;
+    return kind == BlockKind::kBias || kind == BlockKind::kScale;
+  };
+  auto first_ordered = [&](int r) {
     int first = INT_MAX;
     for (int k = 0; k < problem.num_blocks(r); ++k) {
       const int pos = position_[problem.blocks(r)[k]];
       if (pos >= 0) first = std::min(first, pos);
     }
-    part_residuals_[first == INT_MAX ? 0 : part_of[first]].push_back(r);
+    return first;
+  };
+  auto of_a_log = [&](int r) {
+    for (int k = 0; k < problem.num_blocks(r); ++k) {
+      if (!is_shared(problem.blocks(r)[k])) return true;
+    }
+    return false;
+  };
+  const int tail_begin = partition_.tail_begin;
+  // Each log's segment (of its blocks; joined segments hold several logs),
+  // and the logs with rows but no ordered block in a segment.
+  const std::vector<int> begins = partition_.segment_begin;
+  std::map<int, int> segment_of_source;
+  for (int s = 0, i = 0; s < static_cast<int>(begins.size()); ++s) {
+    const int end =
+        s + 1 < static_cast<int>(begins.size()) ? begins[s + 1] : tail_begin;
+    for (; i < end; ++i) {
+      segment_of_source.emplace(problem.parameter(blocks_[i]).source, s);
+    }
   }
+  std::set<int> missing;
+  for (int r = 0; r < problem.num_residual_blocks(); ++r) {
+    const int first = first_ordered(r);
+    if ((first == INT_MAX || first >= tail_begin) && of_a_log(r) &&
+        segment_of_source.count(problem.residual(r).source) == 0) {
+      missing.insert(problem.residual(r).source);
+    }
+  }
+  // An empty segment for each, in log order among the others (which are in
+  // log order: the calibrator orders the logs' blocks so), beginning where
+  // the next one does.
+  std::vector<std::pair<int, int>> keyed;  // (its first log, segment)
+  bool ascending = true;
+  for (int s = 0; s < static_cast<int>(begins.size()); ++s) {
+    if (begins[s] >= tail_begin) continue;  // empty: no blocks at all
+    const int source = problem.parameter(blocks_[begins[s]]).source;
+    ascending = ascending && (keyed.empty() || keyed.back().first < source);
+    keyed.push_back({source, s});
+  }
+  if (!missing.empty() && ascending) {
+    for (int source : missing) keyed.push_back({source, -1});
+    std::sort(keyed.begin(), keyed.end());
+    std::vector<int> new_begins(keyed.size(), tail_begin);
+    for (int k = static_cast<int>(keyed.size()) - 1; k >= 0; --k) {
+      const int s = keyed[k].second;
+      new_begins[k] =
+          s >= 0 ? begins[s]
+                 : (k + 1 < static_cast<int>(keyed.size()) ? new_begins[k + 1]
+                                                           : tail_begin);
+    }
+    new_begins[0] = 0;  // the first (maybe empty) segment begins at 0
+    partition_.segment_begin = new_begins;
+    segment_of_source.clear();
+    for (int k = 0; k < static_cast<int>(keyed.size()); ++k) {
+      const int s = keyed[k].second;
+      const int end = s < 0                                     ? 0
+                      : s + 1 < static_cast<int>(begins.size()) ? begins[s + 1]
+                                                                : tail_begin;
+      if (s < 0) {
+        segment_of_source.emplace(keyed[k].first, k);
+        continue;
+      }
+      for (int i = begins[s]; i < end; ++i) {
+        segment_of_source.emplace(problem.parameter(blocks_[i]).source, k);
+      }
+    }
+  }
+  const int tail_part = num_parts() - 1;
+  std::vector<int> part_of(n, tail_part);
+  for (int s = 0, i = 0; s < tail_part; ++s) {
+    const int end =
+        s + 1 < tail_part ? partition_.segment_begin[s + 1] : tail_begin;
+    for (; i < end; ++i) part_of[i] = s;
+  }
+  part_residuals_.assign(num_parts(), {});
+  for (int r = 0; r < problem.num_residual_blocks(); ++r) {
+    const int first = first_ordered(r);
+    int part = tail_part;
+    if (first != INT_MAX && first < tail_begin) {
+      part = part_of[first];
+    } else if (of_a_log(r)) {
+      const auto it = segment_of_source.find(problem.residual(r).source);
+      part = it != segment_of_source.end() ? it->second : 0;
+    }
+    part_residuals_[part].push_back(r);
+  }
+}
+
+void Ordering::SumParts(int k, const std::vector<double>& per_part,
+                        double* out) const {
+  CHECK_EQ(per_part.size(), static_cast<size_t>(num_parts()) * k);
+  const std::vector<double> segments(per_part.begin(), per_part.end() - k);
+  const std::vector<double> tail(per_part.end() - k, per_part.end());
+  SumOverParts(exchange(), k, segments, tail, out);
+}
+
+double Ordering::SquaredNorm(const Eigen::VectorXd& v) const {
+  const int segments = num_parts() - 1;
+  auto begin = [&](int p) {
+    return p < segments ? partition_.segment_begin[p] : partition_.tail_begin;
+  };
+  std::vector<double> per_part(num_parts(), 0.0);
+  for (int p = 0; p < num_parts(); ++p) {
+    const int end = p < segments ? begin(p + 1) : num_blocks();
+    per_part[p] = v.segment(offset(begin(p)), offset(end) - offset(begin(p)))
+                      .squaredNorm();
+  }
+  double sum = 0.0;
+  SumParts(1, per_part, &sum);
+  return sum;
+}
+
+Status FaultStatus(const LeastSquares& problem, const Ordering& ordering,
+                   const EvaluationFault& fault) {
+  const Exchange* exchange = ordering.exchange();
+  if (exchange == nullptr || exchange->size() == 1) {
+    return problem.Fault(fault.residual, fault.what);
+  }
+  const std::string mine =
+      fault.residual >= 0 ? problem.Fault(fault.residual, fault.what).message()
+                          : std::string();
+  return Status::Error(TextOf(exchange, fault.rank, mine));
+}
+
+Status UndeterminedStatus(const LeastSquares& problem, const Ordering& ordering,
+                          const BlockQr& qr, int bad_block, int component,
+                          int* problem_block) {
+  std::string mine;
+  if (bad_block >= 0) {
+    mine = problem.Label(ordering.block(bad_block)) +
+           " is not determined by the data and priors (component " +
+           std::to_string(component + 1) + ")";
+  }
+  if (problem_block != nullptr) {
+    *problem_block = bad_block >= 0 ? ordering.block(bad_block) : -1;
+  }
+  return Status::Error(TextOf(ordering.exchange(), qr.failed_rank(), mine));
 }
 
 namespace {
 
-// The first fault of several parts', in residual order.
-EvaluationFault FirstFault(const std::vector<EvaluationFault>& faults) {
+// The first fault of several parts', in residual order, and with an
+// exchange, on the first rank with one.
+EvaluationFault FirstFault(const Ordering& ordering,
+                           const std::vector<EvaluationFault>& faults) {
   EvaluationFault first;
   for (const EvaluationFault& f : faults) {
     if (f.failed() && (!first.failed() || f.residual < first.residual)) {
       first = f;
     }
   }
+  const Exchange* exchange = ordering.exchange();
+  if (exchange == nullptr || exchange->size() == 1) return first;
+  first.rank = FirstRankWith(exchange, first.failed());
+  if (first.rank != exchange->rank()) first.residual = -1;
   return first;
 }
 
@@ -224,7 +369,7 @@ EvaluationFault LinearizePart(const LeastSquares& problem,
         for (int e = 0; e < m * cols[k]; ++e) j[e] *= w;
       }
     }
-    qr->AddRows(which, used, r.data(), m, i);
+    qr->AddRows(which, used, r.data(), m, i, part);
   }
   *cost = sum;
   return {};
@@ -246,9 +391,8 @@ EvaluationFault EvaluateCost(const LeastSquares& problem,
   ParallelFor(ordering.partition().num_threads, parts, [&](int p) {
     faults[p] = EvaluatePart(problem, ordering.part_residuals(p), &costs[p]);
   });
-  *cost = 0.0;
-  for (double c : costs) *cost += c;
-  return FirstFault(faults);
+  ordering.SumParts(1, costs, cost);
+  return FirstFault(ordering, faults);
 }
 
 EvaluationFault Linearize(const LeastSquares& problem, const Ordering& ordering,
@@ -262,10 +406,12 @@ EvaluationFault Linearize(const LeastSquares& problem, const Ordering& ordering,
     faults[p] = LinearizePart(problem, ordering, ordering.part_residuals(p), p,
                               qr, &costs[p], weights);
   });
+  // A fault anywhere first (the rows of a failed part are incomplete, and
+  // sealing them is collective too).
+  const EvaluationFault fault = FirstFault(ordering, faults);
   qr->FinishRows();
-  *cost = 0.0;
-  for (double c : costs) *cost += c;
-  return FirstFault(faults);
+  ordering.SumParts(1, costs, cost);
+  return fault;
 }
 
 bool CurvatureAlong(const LeastSquares& problem, const Ordering& ordering,
@@ -277,6 +423,7 @@ bool CurvatureAlong(const LeastSquares& problem, const Ordering& ordering,
   const int parts = qr.num_parts();
   std::vector<Eigen::Vector3d> sums(parts, Eigen::Vector3d::Zero());
   std::vector<char> ok(parts, 1);
+  std::vector<double> per_part(4 * parts, 0.0);
   ParallelFor(qr.num_threads(), parts, [&](int p) {
     std::vector<double> r0, jv, r1;
     Eigen::Vector3d sum = Eigen::Vector3d::Zero();  // a local: no false sharing
@@ -305,14 +452,16 @@ bool CurvatureAlong(const LeastSquares& problem, const Ordering& ordering,
     sums[p] = sum;
   });
   RestoreValues(saved, problem, ordering);
-  *slope = *gauss_newton = *second = 0.0;
   for (int p = 0; p < parts; ++p) {
-    if (!ok[p]) return false;
-    *slope += sums[p][0];
-    *gauss_newton += sums[p][1];
-    *second += sums[p][2];
+    for (int c = 0; c < 3; ++c) per_part[4 * p + c] = sums[p][c];
+    per_part[4 * p + 3] = ok[p] ? 0.0 : 1.0;
   }
-  return true;
+  double total[4];
+  ordering.SumParts(4, per_part, total);
+  *slope = total[0];
+  *gauss_newton = total[1];
+  *second = total[2];
+  return total[3] == 0.0;
 }
 
 std::vector<double> SaveValues(const LeastSquares& problem,

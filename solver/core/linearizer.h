@@ -10,7 +10,9 @@
 
 #include "Eigen/Core"
 #include "problems/least_squares.h"
+#include "problems/status.h"
 #include "solver/core/block_qr.h"
+#include "solver/core/exchange.h"
 
 namespace fgs {
 
@@ -24,10 +26,20 @@ namespace fgs {
 // belongs to the part of its first ordered block (part 0 if it has none).
 // Linearisation, evaluation and factorisation then run part by part on up
 // to num_threads threads, and give the same result at every thread count.
+//
+// A residual with no ordered block belongs to the tail if all its blocks
+// are shared (a held calibration's prior), else to the segment of its log,
+// else to part 0.
+//
+// With an exchange (core/exchange.h), the problem holds this rank's logs
+// (and every shared block, the same on every rank): the sums below, and
+// those of EvaluateCost, Linearize and CurvatureAlong, are over every
+// rank's parts, and a fault anywhere is every rank's. Each is then a
+// collective call, made by every rank alike.
 class Ordering {
  public:
   Ordering(const LeastSquares& problem, std::vector<int> blocks,
-           int num_threads = 1);
+           int num_threads = 1, const Exchange* exchange = nullptr);
 
   int num_blocks() const { return static_cast<int>(blocks_.size()); }
   // The problem's block at position i, and the position of a problem block
@@ -47,6 +59,13 @@ class Ordering {
   const std::vector<int>& part_residuals(int p) const {
     return part_residuals_[p];
   }
+  const Exchange* exchange() const { return partition_.exchange; }
+
+  // k values per part (num_parts() x k, the tail last) summed over every
+  // rank's parts, in order, into out (k values).
+  void SumParts(int k, const std::vector<double>& per_part, double* out) const;
+  // |v|^2 for v in ordering offsets, part by part over every rank's.
+  double SquaredNorm(const Eigen::VectorXd& v) const;
 
  private:
   BlockPartition partition_;
@@ -57,12 +76,27 @@ class Ordering {
   std::vector<int> offsets_;
 };
 
-// Where an evaluation failed: the residual (-1: none) and what happened.
+// Where an evaluation failed: the residual (-1: none) and what happened;
+// with an exchange, the first rank where one did (every rank's verdict),
+// and the residual only there.
 struct EvaluationFault {
   int residual = -1;
   const char* what = "";
-  bool failed() const { return residual >= 0; }
+  int rank = -1;
+  bool failed() const { return residual >= 0 || rank >= 0; }
 };
+
+// The error of a fault, naming its file and line (from the rank where it
+// is). Collective, like the evaluation that found it.
+Status FaultStatus(const LeastSquares& problem, const Ordering& ordering,
+                   const EvaluationFault& fault);
+
+// The error of a failed factorisation (BlockQr::Factorize's bad block, -1
+// on the ranks that do not hold it), naming the block. Collective. Sets
+// *problem_block (if given) to the problem's block, or -1 on other ranks.
+Status UndeterminedStatus(const LeastSquares& problem, const Ordering& ordering,
+                          const BlockQr& qr, int bad_block, int component,
+                          int* problem_block = nullptr);
 
 // The cost sum rho(|r|^2) / 2 over the active residuals, or a fault (the
 // first in residual order). With an ordering, part by part on its threads.

@@ -48,19 +48,22 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
   for (int i = 0; i < p.num_residual_blocks() && !has_noise; ++i) {
     has_noise = p.residual(i).noise != nullptr && p.residual(i).active;
   }
+  const Exchange* exchange = ordering.exchange();
+  has_noise = FirstRankWith(exchange, has_noise) >= 0;  // any rank's
   auto hold_noise = [&]() -> Status {
     int failed = -1;
+    Status s;
     if (!p.HoldNoiseAtCurrentPoint(&failed)) {
-      return p.Fault(failed, "its noise cannot be evaluated at the estimate");
+      s = p.Fault(failed, "its noise cannot be evaluated at the estimate");
     }
-    return Status::Ok();
+    return AgreeOnStatus(exchange, s);
   };
   bool undamped_current = false;  // qr holds an undamped factorisation
   auto relinearize = [&]() -> Status {
     undamped_current = false;
     qr->Clear();
     const EvaluationFault f = Linearize(p, ordering, qr.get(), &cost);
-    if (f.failed()) return p.Fault(f.residual, f.what);
+    if (f.failed()) return FaultStatus(p, ordering, f);
     ++summary->linearizations;
     d2 = d2.cwiseMax(qr->ColumnNorms2());
     return Status::Ok();
@@ -106,12 +109,9 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
     undamped_current = false;
     if (!qr->Factorize(damped ? damping.data() : nullptr, &bad_block,
                        &bad_component)) {
-      summary->undetermined_block = ordering.block(bad_block);
       summary->undetermined_component = bad_component;
-      return Status::Error(p.Label(ordering.block(bad_block)) +
-                           " is not determined by the data and priors "
-                           "(component " +
-                           std::to_string(bad_component + 1) + ")");
+      return UndeterminedStatus(p, ordering, *qr, bad_block, bad_component,
+                                &summary->undetermined_block);
     }
     const double z2 = qr->SquaredZ();
     Eigen::VectorXd dx = qr->Step();
@@ -169,7 +169,10 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
       }
     }
     double predicted = 0.5 * z2;
-    if (damped) predicted += 0.5 * damping.cwiseProduct(dx).squaredNorm();
+    if (damped)
+      predicted += 0.5 * ordering.SquaredNorm(damping.cwiseProduct(dx));
+    // Finite on every rank (a step too long to square is no step either).
+    const bool finite = std::isfinite(ordering.SquaredNorm(dx));
     if (damped && predicted <= options.relative_tolerance * cost) {
       // The damped step cannot lower the cost measurably: judge the point
       // by the undamped system (no new linearisation).
@@ -195,7 +198,7 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
     // the direction it keeps missing, as in a conjugate-gradient method.
     double alpha = 1.0;
     double beta = 0.0;  // the previous step's share
-    if (dx.allFinite()) {
+    if (finite) {
       double slope = 0.0, gn = 0.0, second = 0.0;
       if (CurvatureAlong(p, ordering, *qr, dx, &slope, &gn, &second)) {
         const double curvature = gn + second;
@@ -236,7 +239,7 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
     saved = SaveValues(p, ordering);
     double rho = -std::numeric_limits<double>::infinity();
     double trial = 0.0;
-    if (dx.allFinite() && predicted > 0.0) {
+    if (finite && predicted > 0.0) {
       ApplyStep(dx, p, ordering);
       const EvaluationFault f = EvaluateCost(p, ordering, &trial);
       if (!f.failed() && std::isfinite(trial)) {

@@ -1,0 +1,101 @@
+#include "solver/fleet_share.h"
+
+#include <cmath>
+#include <cstdio>
+#include <memory>
+
+#include "glog/logging.h"
+
+namespace fgs {
+
+std::vector<int> SplitLogs(const std::vector<int64_t>& rows, int ranks) {
+  const int n = static_cast<int>(rows.size());
+  CHECK_GE(ranks, 1);
+  CHECK_LE(ranks, n);
+  std::vector<double> prefix(n + 1, 0.0);
+  for (int i = 0; i < n; ++i) {
+    prefix[i + 1] =
+        prefix[i] + static_cast<double>(std::max<int64_t>(rows[i], 1));
+  }
+  std::vector<int> first(ranks + 1, n);
+  first[0] = 0;
+  for (int r = 1; r < ranks; ++r) {
+    const double target = prefix[n] * r / ranks;
+    // The cut nearest the target, leaving a log for this run and each later.
+    int best = first[r - 1] + 1;
+    for (int c = best; c <= n - (ranks - r); ++c) {
+      if (std::abs(prefix[c] - target) < std::abs(prefix[best] - target)) {
+        best = c;
+      }
+      if (prefix[c] > target) break;
+    }
+    first[r] = best;
+  }
+  return first;
+}
+
+Status CountLines(const std::string& path, int64_t* lines) {
+  *lines = 0;
+  std::unique_ptr<FILE, int (*)(FILE*)> f(std::fopen(path.c_str(), "rb"),
+                                          &std::fclose);
+  if (f == nullptr) return Status::AtLine(path, 0, "cannot be read");
+  char buffer[1 << 16];
+  size_t got = 0;
+  while ((got = std::fread(buffer, 1, sizeof(buffer), f.get())) > 0) {
+    for (size_t i = 0; i < got; ++i) *lines += buffer[i] == '\n';
+  }
+  if (std::ferror(f.get())) return Status::AtLine(path, 0, "cannot be read");
+  return Status::Ok();
+}
+
+Status LoadFleetShare(const Setup& setup,
+                      const std::vector<std::string>& log_paths,
+                      const std::vector<std::string>& truth_paths,
+                      const Exchange* exchange,
+                      std::vector<CalibrationLog>* logs, FleetShare* share) {
+  *share = FleetShare();
+  share->exchange = exchange;
+  share->num_logs = static_cast<int>(log_paths.size());
+  if (exchange == nullptr || exchange->size() == 1) {
+    return LoadCalibrationLogs(setup, log_paths, truth_paths, logs);
+  }
+  const int ranks = exchange->size();
+  const int n = static_cast<int>(log_paths.size());
+  if (ranks > n) {
+    return Status::Error("mpirun -np " + std::to_string(ranks) + " over " +
+                         std::to_string(n) +
+                         " log(s): give at most one rank per log");
+  }
+  // Each rank counts every ranks-th log's rows; all learn all.
+  std::vector<double> mine;
+  Status status;
+  for (int i = exchange->rank(); i < n && status.ok(); i += ranks) {
+    int64_t lines = 0;
+    status = CountLines(log_paths[i], &lines);
+    mine.insert(mine.end(),
+                {static_cast<double>(i), static_cast<double>(lines)});
+  }
+  FGS_RETURN_IF_ERROR(AgreeOnStatus(exchange, status));
+  std::vector<double> all;
+  exchange->AllGather(mine, &all);
+  std::vector<int64_t> rows(n, 0);
+  for (size_t k = 0; k + 1 < all.size(); k += 2) {
+    rows[static_cast<int>(all[k])] = static_cast<int64_t>(all[k + 1]);
+  }
+  const std::vector<int> first = SplitLogs(rows, ranks);
+  const int begin = first[exchange->rank()], end = first[exchange->rank() + 1];
+  share->first_log = begin;
+  const std::vector<std::string> own_logs(log_paths.begin() + begin,
+                                          log_paths.begin() + end);
+  std::vector<std::string> own_truths;
+  if (!truth_paths.empty()) {
+    if (truth_paths.size() != log_paths.size()) {
+      return LoadCalibrationLogs(setup, log_paths, truth_paths, logs);
+    }
+    own_truths.assign(truth_paths.begin() + begin, truth_paths.begin() + end);
+  }
+  return AgreeOnStatus(exchange,
+                       LoadCalibrationLogs(setup, own_logs, own_truths, logs));
+}
+
+}  // namespace fgs

@@ -1,0 +1,40 @@
+// A fleet's logs spread over MPI ranks (fgs_calibrate under mpirun;
+// docs/fleet.md): each rank takes a contiguous run of the logs, balanced
+// by their row counts, and reads, starts and eliminates only those.
+
+#ifndef FGS_SOLVER_FLEET_SHARE_H_
+#define FGS_SOLVER_FLEET_SHARE_H_
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "problems/setup.h"
+#include "problems/status.h"
+#include "solver/calibrator.h"
+#include "solver/core/exchange.h"
+
+namespace fgs {
+
+// The first log of each of `ranks` contiguous runs, and the end (ranks + 1
+// values): each run at least one log, the cuts where the running total of
+// rows comes closest to r / ranks of the whole. ranks <= rows.size().
+std::vector<int> SplitLogs(const std::vector<int64_t>& rows, int ranks);
+
+// The lines of a file (its rows, near enough: one header line more), or
+// an error naming it.
+Status CountLines(const std::string& path, int64_t* lines);
+
+// Reads this rank's logs and truths (LoadCalibrationLogs) and fills
+// *share. Without an exchange, or on one rank, every log. Every rank gets
+// the same status: a bad row in any rank's log fails them all, naming its
+// file and line. Collective.
+Status LoadFleetShare(const Setup& setup,
+                      const std::vector<std::string>& log_paths,
+                      const std::vector<std::string>& truth_paths,
+                      const Exchange* exchange,
+                      std::vector<CalibrationLog>* logs, FleetShare* share);
+
+}  // namespace fgs
+
+#endif  // FGS_SOLVER_FLEET_SHARE_H_
