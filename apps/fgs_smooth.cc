@@ -15,6 +15,9 @@
 #include "problems/trajectory.h"
 #include "solver/batch_smoother.h"
 #include "solver/smooth_many.h"
+#ifdef FGS_WITH_MPI
+#include "solver/mpi/mpi_exchange.h"
+#endif
 
 DEFINE_string(setup, "", "sensor setup (YAML)");
 DEFINE_string(log, "", "measurement log (CSV: t,sensor,y1[,y2])");
@@ -56,7 +59,8 @@ DEFINE_bool(quiet, false, "no progress lines");
 namespace {
 
 // fgs_smooth --logs: every log of the list into --out_dir, a summary table.
-int SmoothFleet(const fgs::SmootherOptions& smoother) {
+int SmoothFleet(const fgs::SmootherOptions& smoother,
+                const fgs::Exchange* exchange) {
   using fgs::Fail;
   const auto start = std::chrono::steady_clock::now();
   fgs::PathList logs;
@@ -70,10 +74,15 @@ int SmoothFleet(const fgs::SmootherOptions& smoother) {
   options.out_dir = FLAGS_out_dir;
   options.write_biases = FLAGS_write_biases;
   options.other_inputs = {FLAGS_setup};
-  options.progress = fgs::ProgramProgress(FLAGS_quiet);
+  options.exchange = exchange;
+  const int ranks = exchange != nullptr ? exchange->size() : 1;
+  options.progress = fgs::ProgramProgress(
+      FLAGS_quiet || (exchange != nullptr && exchange->rank() != 0));
   std::vector<fgs::LogSmoothing> results;
   if (s = fgs::SmoothMany(setup, logs, options, &results); !s.ok())
     return Fail(s);
+  const int failed = fgs::CountFailed(results);
+  if (exchange != nullptr && exchange->rank() != 0) return failed > 0 ? 1 : 0;
   for (const std::string& line : fgs::SummaryTable(results)) {
     std::cout << line << "\n";
   }
@@ -88,13 +97,13 @@ int SmoothFleet(const fgs::SmootherOptions& smoother) {
     if (!r.status.ok())
       failed_names += (failed_names.empty() ? "" : ", ") + r.log;
   }
-  const int failed = fgs::CountFailed(results);
   const double seconds =
       std::chrono::duration<double>(std::chrono::steady_clock::now() - start)
           .count();
   std::cout << "smoothed " << results.size()
             << (results.size() == 1 ? " log (" : " logs (") << written
             << " written, " << failed << " failed) on "
+            << (ranks > 1 ? std::to_string(ranks) + " ranks of " : "")
             << std::min<size_t>(FLAGS_threads, results.size())
             << " thread(s) in " << std::fixed << std::setprecision(2) << seconds
             << " s into " << FLAGS_out_dir << "\n";
@@ -163,8 +172,18 @@ int main(int argc, char** argv) {
       "usage: fgs_smooth --setup=setup.yaml --log=log.csv --out=estimates.csv "
       "[--biases_out=biases.csv]\n"
       "   or: fgs_smooth --setup=setup.yaml --logs=@logs.txt|a.csv,b.csv "
-      "--out_dir=DIR [--write_biases] [--threads=N] (docs/fleet.md)",
+      "--out_dir=DIR [--write_biases] [--threads=N] (docs/fleet.md)\n"
+      "With --logs under mpirun -np P (an MPI build), the P ranks smooth a "
+      "contiguous run of the logs each, balanced by rows; rank 0 prints the "
+      "table.",
       &argc, &argv);
+#ifdef FGS_WITH_MPI
+  fgs::MpiSession mpi(&argc, &argv);
+  const fgs::Exchange* exchange = mpi.exchange();
+#else
+  const fgs::Exchange* exchange = nullptr;
+#endif
+  fgs::QuietUnlessRankZero(exchange != nullptr ? exchange->rank() : 0);
   using fgs::Fail;
   fgs::Status s = fgs::NoPositionalArguments(argc, argv);
   const bool guess_is_file = FLAGS_initial_guess != "smoother" &&
@@ -172,6 +191,11 @@ int main(int argc, char** argv) {
                              FLAGS_initial_guess != "prior";
   const bool fleet = !FLAGS_logs.empty();
   if (s.ok()) s = CheckMode(guess_is_file);
+  if (s.ok() && !fleet && exchange != nullptr && exchange->size() > 1) {
+    s = fgs::Status::Error(
+        "--log under mpirun -np " + std::to_string(exchange->size()) +
+        ": one log is one process; give --logs to spread many over the ranks");
+  }
   if (s.ok() && !fleet)
     s = fgs::RequireFlags(
         {{"setup", FLAGS_setup}, {"log", FLAGS_log}, {"out", FLAGS_out}});
@@ -210,7 +234,7 @@ int main(int argc, char** argv) {
   options.allow_unconverged = FLAGS_allow_unconverged;
   options.scale_log_det = FLAGS_marginal_scales;
   options.progress = fgs::ProgramProgress(FLAGS_quiet);
-  if (fleet) return SmoothFleet(options);
+  if (fleet) return SmoothFleet(options, exchange);
 
   fgs::Setup setup;
   if (s = fgs::LoadSetup(FLAGS_setup, &setup); !s.ok()) return Fail(s);

@@ -11,5 +11,6 @@ foreach(source ${FGS_BENCH_SOURCES})
                         benchmark::benchmark)
   # The example scenarios (data/), for inputs.
   target_compile_definitions(${name} PRIVATE
-    FGS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+    FGS_SOURCE_DIR="${PROJECT_SOURCE_DIR}"
+    FGS_BINARY_DIR="${PROJECT_BINARY_DIR}")
 endforeach()

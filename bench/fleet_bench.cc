@@ -9,14 +9,23 @@
 //       logs in memory) over L logs of data/radar's setup (cv, radar at
 //       2 Hz, gnss with an offset to calibrate at 1 Hz), S s each (2 S + 1
 //       states), without truths
+//   BM_CalibrateProcess/logs:L/seconds:S/ranks:R/threads:T   the whole
+//       fgs_calibrate process on those logs as files (--logs=@list),
+//       ranks 0: one process with --threads T; else mpirun -np R (an MPI
+//       build), each rank on T threads. Counters: the largest and the
+//       summed peak resident set of the ranks (/usr/bin/time), in MB.
 //
 //   build/bench/fleet_bench
+//   build/bench/fleet_bench --benchmark_filter=CalibrateProcess/logs:200
+//       (memory per rank: 200 logs of 10 000 rows)
 
 #include <unistd.h>
 
 #include <cstdio>
+#include <algorithm>
 #include <cstdlib>
 #include <filesystem>
+#include <fstream>
 #include <string>
 #include <vector>
 
@@ -150,6 +159,94 @@ void BM_Calibrate(benchmark::State& state) {
   state.counters["rows_per_s"] = benchmark::Counter(
       result.num_rows, benchmark::Counter::kIsIterationInvariantRate);
 }
+
+// The radar fleet as files with a list, once per size.
+std::string FleetList(int num_logs, double seconds) {
+  static std::vector<std::pair<std::pair<int, double>, std::string>> made;
+  static struct Cleanup {
+    ~Cleanup() {
+      for (auto& [key, dir] : made) {
+        std::error_code ignored;
+        std::filesystem::remove_all(dir, ignored);
+      }
+    }
+  } cleanup;
+  for (const auto& [key, dir] : made) {
+    if (key.first == num_logs && key.second == seconds) return dir;
+  }
+  Setup setup;
+  const Status s = ParseSetup(kRadarSetup, "radar.yaml", &setup);
+  if (!s.ok()) std::fprintf(stderr, "%s\n", s.message().c_str());
+  char tmpl[] = "/tmp/fgs_fleet_process_XXXXXX";
+  const std::string dir = mkdtemp(tmpl);
+  std::string list;
+  for (int i = 0; i < num_logs; ++i) {
+    Simulation sim;
+    if (!Simulate(setup, seconds, 1 + i, &sim).ok()) continue;
+    const std::string name = "log" + std::to_string(i + 1) + ".csv";
+    if (!WriteLog(dir + "/" + name, setup, sim.rows).ok()) continue;
+    list += name + "\n";
+  }
+  std::ofstream(dir + "/logs.txt") << list;
+  // The setup to calibrate with: the same, without the truth.
+  std::string text = kRadarSetup;
+  const std::string truth = ", true_value: [1.2, -0.8]";
+  text.erase(text.find(truth), truth.size());
+  std::ofstream(dir + "/setup.yaml") << text;
+  made.push_back({{num_logs, seconds}, dir});
+  return dir;
+}
+
+void BM_CalibrateProcess(benchmark::State& state) {
+  const std::string dir = FleetList(static_cast<int>(state.range(0)),
+                                    static_cast<double>(state.range(1)));
+  const int ranks = static_cast<int>(state.range(2));
+  const std::string threads = std::to_string(state.range(3));
+  const std::string program = std::string(FGS_BINARY_DIR) + "/fgs_calibrate";
+  const std::string args = " --setup=" + dir + "/setup.yaml --logs=@" + dir +
+                           "/logs.txt --out=" + dir + "/cal.yaml --quiet" +
+                           " --threads=" + threads + " > /dev/null 2>&1";
+  // Each rank's peak resident set into rss.RANK.
+  const std::string timed = "/usr/bin/time -f %M -o " + dir + "/rss.";
+  std::string command;
+  if (ranks == 0) {
+    command = timed + "0 " + program + args;
+  } else {
+    command =
+        "OMPI_ALLOW_RUN_AS_ROOT=1 OMPI_ALLOW_RUN_AS_ROOT_CONFIRM=1 "
+        "OMPI_MCA_btl=self,vader mpirun --oversubscribe -np " +
+        std::to_string(ranks) + " sh -c '" + timed +
+        "$OMPI_COMM_WORLD_RANK \"$0\" \"$@\"' " + program + args;
+  }
+  for (auto _ : state) {
+    if (std::system(command.c_str()) != 0) {
+      state.SkipWithError(("failed: " + command).c_str());
+      break;
+    }
+  }
+  double largest = 0.0, sum = 0.0;
+  for (int r = 0; r < std::max(ranks, 1); ++r) {
+    std::ifstream in(dir + "/rss." + std::to_string(r));
+    double kb = 0.0;
+    in >> kb;
+    largest = std::max(largest, kb / 1024.0);
+    sum += kb / 1024.0;
+  }
+  state.counters["rank_peak_MB"] = largest;
+  state.counters["ranks_peak_sum_MB"] = sum;
+}
+
+BENCHMARK(BM_CalibrateProcess)
+    ->ArgNames({"logs", "seconds", "ranks", "threads"})
+    ->Args({20, 5000, 0, 1})
+    ->Args({20, 5000, 0, 2})
+    ->Args({20, 5000, 1, 1})
+    ->Args({20, 5000, 2, 1})
+    ->Args({200, 3333, 1, 1})
+    ->Args({200, 3333, 2, 1})
+    ->Iterations(1)
+    ->UseRealTime()
+    ->Unit(benchmark::kSecond);
 
 BENCHMARK(BM_Calibrate)
     ->ArgNames({"logs", "seconds", "threads"})

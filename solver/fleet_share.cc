@@ -48,6 +48,32 @@ Status CountLines(const std::string& path, int64_t* lines) {
   return Status::Ok();
 }
 
+void ShareOfLogs(const std::vector<std::string>& log_paths,
+                 const Exchange* exchange, int* begin, int* end) {
+  const int n = static_cast<int>(log_paths.size());
+  *begin = 0;
+  *end = n;
+  if (exchange == nullptr || exchange->size() == 1) return;
+  const int ranks = exchange->size();
+  std::vector<double> mine;
+  for (int i = exchange->rank(); i < n; i += ranks) {
+    int64_t lines = 0;
+    if (!CountLines(log_paths[i], &lines).ok()) lines = 0;
+    mine.insert(mine.end(),
+                {static_cast<double>(i), static_cast<double>(lines)});
+  }
+  std::vector<double> all;
+  exchange->AllGather(mine, &all);
+  std::vector<int64_t> rows(n, 0);
+  for (size_t k = 0; k + 1 < all.size(); k += 2) {
+    rows[static_cast<int>(all[k])] = static_cast<int64_t>(all[k + 1]);
+  }
+  const std::vector<int> first = SplitLogs(rows, std::min(ranks, n));
+  const int r = exchange->rank();
+  *begin = r < static_cast<int>(first.size()) - 1 ? first[r] : n;
+  *end = r < static_cast<int>(first.size()) - 1 ? first[r + 1] : n;
+}
+
 Status LoadFleetShare(const Setup& setup,
                       const std::vector<std::string>& log_paths,
                       const std::vector<std::string>& truth_paths,
@@ -66,24 +92,8 @@ Status LoadFleetShare(const Setup& setup,
                          std::to_string(n) +
                          " log(s): give at most one rank per log");
   }
-  // Each rank counts every ranks-th log's rows; all learn all.
-  std::vector<double> mine;
-  Status status;
-  for (int i = exchange->rank(); i < n && status.ok(); i += ranks) {
-    int64_t lines = 0;
-    status = CountLines(log_paths[i], &lines);
-    mine.insert(mine.end(),
-                {static_cast<double>(i), static_cast<double>(lines)});
-  }
-  FGS_RETURN_IF_ERROR(AgreeOnStatus(exchange, status));
-  std::vector<double> all;
-  exchange->AllGather(mine, &all);
-  std::vector<int64_t> rows(n, 0);
-  for (size_t k = 0; k + 1 < all.size(); k += 2) {
-    rows[static_cast<int>(all[k])] = static_cast<int64_t>(all[k + 1]);
-  }
-  const std::vector<int> first = SplitLogs(rows, ranks);
-  const int begin = first[exchange->rank()], end = first[exchange->rank() + 1];
+  int begin = 0, end = 0;
+  ShareOfLogs(log_paths, exchange, &begin, &end);
   share->first_log = begin;
   const std::vector<std::string> own_logs(log_paths.begin() + begin,
                                           log_paths.begin() + end);

@@ -1,6 +1,6 @@
-// A fleet's logs spread over MPI ranks (fgs_calibrate under mpirun;
-// docs/fleet.md): each rank takes a contiguous run of the logs, balanced
-// by their row counts, and reads, starts and eliminates only those.
+// A fleet's logs spread over MPI ranks (fgs_calibrate and fgs_smooth
+// --logs under mpirun; docs/fleet.md): each rank takes a contiguous run of
+// the logs, balanced by their row counts, and reads only those.
 
 #ifndef FGS_SOLVER_FLEET_SHARE_H_
 #define FGS_SOLVER_FLEET_SHARE_H_
@@ -24,6 +24,13 @@ std::vector<int> SplitLogs(const std::vector<int64_t>& rows, int ranks);
 // The lines of a file (its rows, near enough: one header line more), or
 // an error naming it.
 Status CountLines(const std::string& path, int64_t* lines);
+
+// This rank's run of the logs, [*begin, *end), balanced by their rows
+// (SplitLogs; each rank counts every size()-th log; a log that cannot be
+// read counts as one row, and its reader says why). All logs without an
+// exchange. Collective.
+void ShareOfLogs(const std::vector<std::string>& log_paths,
+                 const Exchange* exchange, int* begin, int* end);
 
 // Reads this rank's logs and truths (LoadCalibrationLogs) and fills
 // *share. Without an exchange, or on one rank, every log. Every rank gets

@@ -17,8 +17,10 @@
 #include <thread>
 #include <vector>
 
+#include "glog/logging.h"
 #include "problems/log.h"
 #include "problems/trajectory.h"
+#include "solver/fleet_share.h"
 
 namespace fgs {
 namespace {
@@ -207,6 +209,73 @@ Status FleetOutputPaths(const PathList& logs, const std::string& out_dir,
   return Status::Ok();
 }
 
+namespace {
+
+// Text fields, each as its length, ':' and its bytes.
+void Put(const std::string& field, std::string* out) {
+  *out += std::to_string(field.size()) + ":" + field;
+}
+std::string Take(const std::string& in, size_t* at) {
+  const size_t colon = in.find(':', *at);
+  CHECK_NE(colon, std::string::npos);
+  const size_t n = std::stoul(in.substr(*at, colon - *at));
+  *at = colon + 1 + n;
+  return in.substr(colon + 1, n);
+}
+std::string Number(double v) {
+  char buf[32];
+  std::snprintf(buf, sizeof(buf), "%.17g", v);
+  return buf;
+}
+
+// Every rank's results (its run [begin, end) of the list) on every rank.
+void GatherResults(const Exchange* exchange, int begin, int end,
+                   std::vector<LogSmoothing>* results) {
+  if (exchange == nullptr || exchange->size() == 1) return;
+  std::string mine;
+  for (int i = begin; i < end; ++i) {
+    const LogSmoothing& r = (*results)[i];
+    Put(std::to_string(i), &mine);
+    for (int v : {r.rows, r.states, r.iterations, static_cast<int>(r.solved),
+                  static_cast<int>(r.converged), static_cast<int>(r.written),
+                  static_cast<int>(r.status.ok())}) {
+      Put(std::to_string(v), &mine);
+    }
+    Put(Number(r.final_cost), &mine);
+    Put(Number(r.seconds), &mine);
+    Put(r.status.message(), &mine);
+    Put(std::to_string(r.notes.size()), &mine);
+    for (const std::string& n : r.notes) Put(n, &mine);
+    Put(std::to_string(r.warnings.size()), &mine);
+    for (const std::string& w : r.warnings) Put(w, &mine);
+  }
+  std::vector<std::string> all;
+  exchange->AllGatherText(mine, &all);
+  for (const std::string& in : all) {
+    size_t at = 0;
+    while (at < in.size()) {
+      LogSmoothing& r = (*results)[std::stoi(Take(in, &at))];
+      r.rows = std::stoi(Take(in, &at));
+      r.states = std::stoi(Take(in, &at));
+      r.iterations = std::stoi(Take(in, &at));
+      r.solved = Take(in, &at) == "1";
+      r.converged = Take(in, &at) == "1";
+      r.written = Take(in, &at) == "1";
+      const bool ok = Take(in, &at) == "1";
+      r.final_cost = std::stod(Take(in, &at));
+      r.seconds = std::stod(Take(in, &at));
+      const std::string message = Take(in, &at);
+      r.status = ok ? Status::Ok() : Status::Error(message);
+      r.notes.resize(std::stoul(Take(in, &at)));
+      for (std::string& n : r.notes) n = Take(in, &at);
+      r.warnings.resize(std::stoul(Take(in, &at)));
+      for (std::string& w : r.warnings) w = Take(in, &at);
+    }
+  }
+}
+
+}  // namespace
+
 Status SmoothMany(const Setup& setup, const PathList& logs,
                   const SmoothManyOptions& options,
                   std::vector<LogSmoothing>* results) {
@@ -220,20 +289,26 @@ Status SmoothMany(const Setup& setup, const PathList& logs,
         "must be smoother, filter or prior");
   }
   if (logs.size() == 0) return Status::Error("--logs names no files");
-  FGS_RETURN_IF_ERROR(CheckOutputFolder(options.out_dir));
-  std::vector<std::string> estimates, biases;
+  const Exchange* exchange = options.exchange;
   FGS_RETURN_IF_ERROR(
-      FleetOutputPaths(logs, options.out_dir, options.write_biases,
-                       options.other_inputs, &estimates, &biases));
+      AgreeOnStatus(exchange, CheckOutputFolder(options.out_dir)));
+  std::vector<std::string> estimates, biases;
+  FGS_RETURN_IF_ERROR(AgreeOnStatus(
+      exchange, FleetOutputPaths(logs, options.out_dir, options.write_biases,
+                                 options.other_inputs, &estimates, &biases)));
+  // The folder, made by one process (rank 0).
+  Status made;
   std::error_code error;
-  if (!fs::is_directory(options.out_dir, error)) {
+  if ((exchange == nullptr || exchange->rank() == 0) &&
+      !fs::is_directory(options.out_dir, error)) {
     fs::create_directory(options.out_dir, error);
     if (error) {
-      return Status::AtLine(
+      made = Status::AtLine(
           options.out_dir, 0,
           "--out_dir: cannot create the folder: " + error.message());
     }
   }
+  FGS_RETURN_IF_ERROR(AgreeOnStatus(exchange, made));
   results->resize(logs.size());
   for (size_t i = 0; i < logs.size(); ++i) {
     LogSmoothing& r = (*results)[i];
@@ -243,11 +318,14 @@ Status SmoothMany(const Setup& setup, const PathList& logs,
     r.biases = biases[i];
   }
 
-  std::atomic<size_t> next{0};
+  // This rank's run of the logs (all of them in one process).
+  int begin = 0, end = 0;
+  ShareOfLogs(logs.paths, exchange, &begin, &end);
+  std::atomic<size_t> next{static_cast<size_t>(begin)};
   std::mutex mutex;  // guards done and the progress lines
   size_t done = 0;
   auto work = [&] {
-    for (size_t i = next++; i < results->size(); i = next++) {
+    for (size_t i = next++; i < static_cast<size_t>(end); i = next++) {
       LogSmoothing& r = (*results)[i];
       try {
         SmoothOne(setup, options, &r);
@@ -260,8 +338,11 @@ Status SmoothMany(const Setup& setup, const PathList& logs,
       ++done;
       if (options.progress != nullptr) {
         options.progress->Update("smoothing", [&] {
-          return std::to_string(done) + " of " +
-                 std::to_string(results->size()) + " logs done";
+          return std::to_string(done) + " of " + std::to_string(end - begin) +
+                 " logs done" +
+                 (begin > 0 || end < static_cast<int>(results->size())
+                      ? " on this rank"
+                      : "");
         });
       }
     }
@@ -271,6 +352,7 @@ Status SmoothMany(const Setup& setup, const PathList& logs,
   for (size_t k = 1; k < threads; ++k) pool.emplace_back(work);
   work();
   for (std::thread& t : pool) t.join();
+  GatherResults(exchange, begin, end, results);
   return Status::Ok();
 }
 

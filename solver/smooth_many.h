@@ -23,6 +23,7 @@
 #include "problems/setup.h"
 #include "problems/status.h"
 #include "solver/batch_smoother.h"
+#include "solver/core/exchange.h"
 #include "solver/core/progress.h"
 
 namespace fgs {
@@ -40,6 +41,10 @@ struct SmoothManyOptions {
   std::vector<std::string> other_inputs;
   // "smoothing: 3 of 8 logs done" lines for long runs; null: none.
   Progress* progress = nullptr;
+  // MPI ranks (core/exchange.h): each smooths and writes a contiguous run
+  // of the logs, balanced by their rows (fleet_share.h), and every rank
+  // gets every log's result. Collective. Null: every log here.
+  const Exchange* exchange = nullptr;
 };
 
 // One log's outcome. Counts are -1, and converged false, where the log did

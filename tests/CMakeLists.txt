@@ -45,7 +45,8 @@ if(FGS_WITH_MPI AND FGS_MPIEXEC)
       "same_answer:SameAnswerOnOneTwoAndThreeRanksAndThreads"
       "presence:ASensorOnlyAnotherRanksLogsHaveIsCalibratedAlike"
       "bad_row:ABadRowOnAnyRankFailsTheRunNamingIt"
-      "dead_rank:ADeadRankFailsTheRunAndWritesNothing")
+      "dead_rank:ADeadRankFailsTheRunAndWritesNothing"
+      "smooth_many:SmoothManyOnRanksWritesWhatOneProcessWrites")
     string(REPLACE ":" ";" parts ${pair})
     list(GET parts 0 case)
     list(GET parts 1 name)

@@ -17,6 +17,9 @@
 #                ranks than logs is an error.
 #   dead_rank    rank 1 killed while rank 0 waits on it: mpirun fails, and
 #                nothing is written.
+#   smooth_many  fgs_smooth --logs on 1, 2 and 3 ranks (one log with a bad
+#                row): the same files, byte for byte, the same table (but
+#                for the seconds) and the same exit status as one process.
 set -euo pipefail
 build="$1"
 source_dir="$2"
@@ -194,6 +197,35 @@ EOF
     [ "$status" -ne 124 ] || fail "mpirun hung with a dead rank"
     [ ! -e many.yaml ] || fail "an output was written"
     echo "dead rank: mpirun exited with $status and wrote nothing"
+    ;;
+  smooth_many)
+    make_fleet "$source_dir/data/radar/setup.yaml" 5
+    cp "$source_dir/data/radar/setup.yaml" setup.yaml
+    sed -i '30s/,[^,]*$/,not_a_number/' log3.csv
+    table() { sed -e 's/ *[0-9.]* *\(FAILED.*\)\?$//' -e 's/ in [0-9.]* s / /' \
+      -e 's/on .* thread(s).*/on N/' "$1"; }
+    set +e
+    "$build/fgs_smooth" --setup=setup.yaml --logs=@logs.txt --out_dir=one \
+      --quiet > one.txt 2> one.err
+    one=$?
+    set -e
+    [ "$one" -eq 1 ] || fail "one process: exit $one"
+    grep -q 'log3.csv:30:' one.txt || fail "one process: $(cat one.txt)"
+    for np in 1 2 3; do
+      rm -rf many
+      set +e
+      timeout 120 "$mpirun" --oversubscribe -np "$np" "$build/fgs_smooth" \
+        --setup=setup.yaml --logs=@logs.txt --out_dir=many --threads=2 \
+        --quiet > many.txt 2> many.err
+      many=$?
+      set -e
+      [ "$many" -ne 0 ] || fail "-np $np: a failed log, but exit 0"
+      diff -r one many || fail "-np $np wrote other files"
+      diff -u <(table one.txt) <(table many.txt) || fail "-np $np: another table"
+      diff -u <(grep error one.err) <(grep error many.err) ||
+        fail "-np $np: another error"
+    done
+    echo "smooth many: $(tail -1 many.txt)"
     ;;
   *)
     fail "unknown case $case_name"
