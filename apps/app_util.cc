@@ -1,4 +1,7 @@
 #include "apps/app_util.h"
+#ifdef FGS_WITH_MPI
+#include "solver/mpi/mpi_exchange.h"
+#endif
 
 #include <unistd.h>
 
@@ -117,11 +120,29 @@ namespace {
 bool silent = false;  // an MPI rank other than 0
 }  // namespace
 
-void QuietUnlessRankZero(int rank) {
-  if (rank == 0) return;
-  silent = true;
-  FLAGS_minloglevel = google::GLOG_ERROR;
+#ifdef FGS_WITH_MPI
+struct ProgramRanks::Session {
+  Session(int* argc, char*** argv) : mpi(argc, argv) {}
+  MpiSession mpi;
+};
+#else
+struct ProgramRanks::Session {
+  Session(int*, char***) {}
+};
+#endif
+
+ProgramRanks::ProgramRanks(int* argc, char*** argv)
+    : session_(std::make_unique<Session>(argc, argv)) {
+#ifdef FGS_WITH_MPI
+  exchange_ = session_->mpi.exchange();
+#endif
+  if (rank() != 0) {
+    silent = true;
+    FLAGS_minloglevel = google::GLOG_ERROR;
+  }
 }
+
+ProgramRanks::~ProgramRanks() = default;
 
 int Fail(const Status& status) {
   Log().Drop();

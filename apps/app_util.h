@@ -3,10 +3,12 @@
 #ifndef FGS_APPS_APP_UTIL_H_
 #define FGS_APPS_APP_UTIL_H_
 
+#include <memory>
 #include <string>
 #include <vector>
 
 #include "problems/status.h"
+#include "solver/core/exchange.h"
 #include "solver/core/fit_report.h"
 #include "solver/core/progress.h"
 
@@ -31,10 +33,23 @@ void Warn(const std::string& message);
 // when quiet.
 Progress* ProgramProgress(bool quiet, double period_seconds = 2.0);
 
-// For the ranks of an MPI run: on every rank but 0, Fail and Warn print
-// nothing and glog only errors (every rank reaches the same verdicts;
-// rank 0 says them).
-void QuietUnlessRankZero(int rank);
+// The ranks of an MPI run (docs/fleet.md): under mpirun, in an MPI build,
+// MPI runs while this lives (solver/mpi/mpi_exchange.h), and on every rank
+// but 0 Fail and Warn print nothing and glog only errors (every rank
+// reaches the same verdicts; rank 0 says them). Else one plain process:
+// exchange() is null.
+class ProgramRanks {
+ public:
+  ProgramRanks(int* argc, char*** argv);
+  ~ProgramRanks();
+  const Exchange* exchange() const { return exchange_; }
+  int rank() const { return exchange_ != nullptr ? exchange_->rank() : 0; }
+
+ private:
+  struct Session;
+  std::unique_ptr<Session> session_;
+  const Exchange* exchange_ = nullptr;
+};
 
 // The fit report's lines on stdout (indented), and its warnings.
 void PrintFit(const FitReport& fit);

@@ -10,9 +10,6 @@
 #include "problems/setup.h"
 #include "solver/calibrator.h"
 #include "solver/fleet_share.h"
-#ifdef FGS_WITH_MPI
-#include "solver/mpi/mpi_exchange.h"
-#endif
 
 DEFINE_string(setup, "",
               "sensor setup (YAML); biases and scales with model: constant and "
@@ -78,14 +75,9 @@ int main(int argc, char** argv) {
       "and eliminates only its own, and the answer is the same as in one "
       "process. Rank 0 prints and writes.",
       &argc, &argv);
-#ifdef FGS_WITH_MPI
-  fgs::MpiSession mpi(&argc, &argv);
+  const fgs::ProgramRanks mpi(&argc, &argv);
   const fgs::Exchange* exchange = mpi.exchange();
-#else
-  const fgs::Exchange* exchange = nullptr;
-#endif
-  const int rank = exchange != nullptr ? exchange->rank() : 0;
-  fgs::QuietUnlessRankZero(rank);
+  const int rank = mpi.rank();
   using fgs::Fail;
   fgs::Status s = fgs::NoPositionalArguments(argc, argv);
   if (s.ok()) {

@@ -15,9 +15,6 @@
 #include "problems/trajectory.h"
 #include "solver/batch_smoother.h"
 #include "solver/smooth_many.h"
-#ifdef FGS_WITH_MPI
-#include "solver/mpi/mpi_exchange.h"
-#endif
 
 DEFINE_string(setup, "", "sensor setup (YAML)");
 DEFINE_string(log, "", "measurement log (CSV: t,sensor,y1[,y2])");
@@ -177,13 +174,8 @@ int main(int argc, char** argv) {
       "contiguous run of the logs each, balanced by rows; rank 0 prints the "
       "table.",
       &argc, &argv);
-#ifdef FGS_WITH_MPI
-  fgs::MpiSession mpi(&argc, &argv);
+  const fgs::ProgramRanks mpi(&argc, &argv);
   const fgs::Exchange* exchange = mpi.exchange();
-#else
-  const fgs::Exchange* exchange = nullptr;
-#endif
-  fgs::QuietUnlessRankZero(exchange != nullptr ? exchange->rank() : 0);
   using fgs::Fail;
   fgs::Status s = fgs::NoPositionalArguments(argc, argv);
   const bool guess_is_file = FLAGS_initial_guess != "smoother" &&

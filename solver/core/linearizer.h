@@ -22,14 +22,15 @@ namespace fgs {
 // And their partition (block_qr.h's BlockPartition), found from the blocks
 // themselves: the tail is the run of constant biases and scales at the end
 // (the calibration the logs share), and the segments are the runs of one
-// log's blocks before it, joined where a residual spans two. Each residual
-// belongs to the part of its first ordered block (part 0 if it has none).
+// log's blocks before it, joined where a residual spans two (all shared:
+// one empty segment, then the tail). A residual of shared blocks alone
+// (their priors) belongs to the tail; any other, to its log's segment: the
+// segment of its first ordered block, or, where that is in the tail (a row
+// on a held state and the calibration) or there is none, its log's own,
+// made empty for it if the log has no ordered block. So a log's rows stay
+// with the log, and the tail's rows are the same whichever logs are here.
 // Linearisation, evaluation and factorisation then run part by part on up
 // to num_threads threads, and give the same result at every thread count.
-//
-// A residual with no ordered block belongs to the tail if all its blocks
-// are shared (a held calibration's prior), else to the segment of its log,
-// else to part 0.
 //
 // With an exchange (core/exchange.h), the problem holds this rank's logs
 // (and every shared block, the same on every rank): the sums below, and
