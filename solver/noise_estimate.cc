@@ -87,16 +87,16 @@ Status EstimateNoise(const Setup& setup,
   // Per log, then summed over the logs in order (every rank's): per sensor
   // its rows, effective parameters, bridge and the three d x d sums.
   auto width = [&](size_t s) { return 3 + 3 * dims[s] * dims[s]; };
-  size_t per_log = 0;
-  for (size_t s = 0; s < num_sensors; ++s) per_log += width(s);
+  std::vector<size_t> at(num_sensors, 0);  // each sensor's first value
+  for (size_t s = 1; s < num_sensors; ++s) at[s] = at[s - 1] + width(s - 1);
+  const size_t per_log =
+      num_sensors > 0 ? at.back() + width(num_sensors - 1) : 0;
   std::vector<std::vector<double>> mine;
   Status status;
   for (const FactorGraph* g : graphs) {
     if (!status.ok()) break;
     const LeastSquares& problem = *g->problem;
     std::vector<double> log(per_log, 0.0);
-    std::vector<size_t> at(num_sensors, 0);
-    for (size_t s = 1; s < num_sensors; ++s) at[s] = at[s - 1] + width(s - 1);
     for (const MeasurementEntry& e : g->measurements) {
       if (!problem.residual(e.residual).active) continue;
       const SensorSpec& spec = setup.sensors[e.sensor];
@@ -139,10 +139,9 @@ Status EstimateNoise(const Setup& setup,
   std::vector<std::vector<double>> all;
   GatherSegments(ordering.exchange(), mine, &all);
   for (const std::vector<double>& log : all) {
-    size_t at = 0;
     for (size_t s = 0; s < num_sensors; ++s) {
       const int d = dims[s];
-      const double* in = &log[at];
+      const double* in = &log[at[s]];
       NoiseEstimate& n = (*noise)[s];
       n.rows += static_cast<int>(in[0]);
       n.effective_parameters += in[1];
@@ -152,7 +151,6 @@ Status EstimateNoise(const Setup& setup,
           Eigen::Map<const Eigen::MatrixXd>(in + 3 + d * d, d, d);
       sums[s].leverage +=
           Eigen::Map<const Eigen::MatrixXd>(in + 3 + 2 * d * d, d, d);
-      at += width(s);
     }
   }
   for (size_t s = 0; s < num_sensors; ++s) {
