@@ -181,6 +181,12 @@ Status LeastSquares::Fault(int residual, const std::string& what) const {
     case ResidualKind::kRandomWalk:
       return Status::AtLine(
           file, 0, what + " (the bias random walk of " + sensor() + ")");
+    case ResidualKind::kScaleLogDet:
+      return Status::AtLine(file, 0,
+                            what +
+                                " (the marginal-likelihood term of the "
+                                "scale of " +
+                                sensor() + ")");
   }
   return Status::AtLine(file, 0, what);
 }
