@@ -86,8 +86,10 @@ Status JointProblem::Build(const Setup& setup,
   }
   constraints_.resize(logs.size());
   gated_measurements_.resize(logs.size());
-  // The graphs, one after another (they share the problem) ...
-  for (size_t i = 0; i < logs.size(); ++i) {
+  // The graphs, one after another (they share the problem) ... A log's
+  // fault is every rank's (so that no rank waits for one that stopped).
+  Status built;
+  for (size_t i = 0; i < logs.size() && built.ok(); ++i) {
     const CalibrationLog& log = logs[i];
     FactorGraphOptions o;
     o.problem = &problem_;
@@ -97,10 +99,10 @@ Status JointProblem::Build(const Setup& setup,
       o.extra_times = TruthStateTimes(log.truth, setup.prior_t, log.rows);
     }
     auto graph = std::make_unique<FactorGraph>();
-    FGS_RETURN_IF_ERROR(
-        BuildFactorGraph(setup, log.rows, log.path, o, graph.get()));
+    built = BuildFactorGraph(setup, log.rows, log.path, o, graph.get());
     graphs_.push_back(std::move(graph));
   }
+  FGS_RETURN_IF_ERROR(AgreeOnStatus(share.exchange, built));
   // ... then each log started on its own, the logs in parallel: each
   // touches only its own graph's states and blocks.
   std::vector<std::vector<GatedMeasurement>> gated(logs.size());

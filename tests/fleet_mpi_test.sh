@@ -13,8 +13,10 @@
 #                one process.
 #   bad_row      a bad row in the last log (the last rank's): every rank
 #                count fails with the one-process message (file and line),
-#                exits non-zero, writes nothing and does not hang; and more
-#                ranks than logs is an error.
+#                exits non-zero, writes nothing and does not hang; the same
+#                for a row only the log's graph rejects (found by the last
+#                rank alone, while building); and more ranks than logs is
+#                an error.
 #   dead_rank    rank 1 killed while rank 0 waits on it: mpirun fails, and
 #                nothing is written.
 #   smooth_many  fgs_smooth --logs on 1, 2 and 3 ranks (one log with a bad
@@ -160,6 +162,39 @@ EOF
       [ ! -e many.yaml ] || fail "-np $np wrote an output"
     done
     echo "bad row: $(grep error many.err)"
+    # A row that reading accepts but the graph of its log does not (an
+    # integrated sensor's row 1e-7 s after its previous one, within the
+    # time resolution): found by the last rank alone while building.
+    cp "$source_dir/data/radar/setup.yaml" wheel.yaml
+    printf '%s\n' '  wheel:' '    type: distance' '    std: [0.05]' \
+      '    scale: {model: constant, prior_std: [0.1]}' '    rate: 1.0' \
+      >> wheel.yaml
+    make_fleet wheel.yaml 3
+    line="$(grep -n ',wheel,' log3.csv | sed -n 2p | cut -d: -f1)"
+    t="$(sed -n "${line}p" log3.csv | cut -d, -f1)"
+    sed -i "${line}a ${t}.0000001,wheel,0.1" log3.csv
+    rm -f one.yaml many.yaml
+    set +e
+    "$calibrate" --setup=wheel.yaml --logs=@logs.txt --out=one.yaml \
+      > /dev/null 2> one.err
+    one=$?
+    set -e
+    [ "$one" -ne 0 ] || fail "one process accepted the close wheel row"
+    grep -q "log3.csv:$((line + 1)):.*shares the state" one.err ||
+      fail "one process: $(cat one.err)"
+    for np in 2 3; do
+      set +e
+      run_mpi "$np" --setup=wheel.yaml --logs=@logs.txt --out=many.yaml \
+        > /dev/null 2> many.err
+      many=$?
+      set -e
+      [ "$many" -ne 124 ] || fail "-np $np hung on a graph fault"
+      [ "$many" -ne 0 ] || fail "-np $np accepted the close wheel row"
+      diff -u <(grep 'error' one.err) <(grep 'error' many.err) ||
+        fail "-np $np: another message for the graph fault"
+      [ ! -e many.yaml ] || fail "-np $np wrote an output"
+    done
+    echo "graph fault: $(grep error many.err)"
     set +e
     run_mpi 5 --setup=setup.yaml --logs=log1.csv,log2.csv --out=many.yaml \
       > /dev/null 2> many.err
