@@ -79,37 +79,41 @@ int main(int argc, char** argv) {
   const fgs::Exchange* exchange = mpi.exchange();
   const int rank = mpi.rank();
   using fgs::Fail;
-  fgs::Status s = fgs::NoPositionalArguments(argc, argv);
-  if (s.ok()) {
-    s = fgs::RequireFlags(
-        {{"setup", FLAGS_setup}, {"logs", FLAGS_logs}, {"out", FLAGS_out}});
-  }
-  if (!s.ok()) return Fail(s);
-  if (FLAGS_max_iterations < 1 || FLAGS_max_iterations > 10000) {
-    return Fail(fgs::Status::Error("--max_iterations must be in 1..10000"));
-  }
-  if (FLAGS_threads < 1 || FLAGS_threads > 64) {
-    return Fail(fgs::Status::Error("--threads must be in 1..64"));
-  }
-  if (FLAGS_solver != "fgs" && FLAGS_solver != "ceres") {
-    return Fail(fgs::Status::Error("--solver must be fgs or ceres, not '" +
-                                   FLAGS_solver + "'"));
-  }
+  // The checks before any work, agreed by every rank (a rank that stopped
+  // alone would leave the others waiting).
   fgs::PathList log_list, truth_list;
-  s = fgs::ExpandPairedPathLists("logs", FLAGS_logs, "truths", FLAGS_truths,
-                                 &log_list, &truth_list);
+  fgs::CalibratorOptions options;
+  fgs::Setup setup;
+  auto check = [&]() -> fgs::Status {
+    FGS_RETURN_IF_ERROR(fgs::NoPositionalArguments(argc, argv));
+    FGS_RETURN_IF_ERROR(fgs::RequireFlags(
+        {{"setup", FLAGS_setup}, {"logs", FLAGS_logs}, {"out", FLAGS_out}}));
+    if (FLAGS_max_iterations < 1 || FLAGS_max_iterations > 10000) {
+      return fgs::Status::Error("--max_iterations must be in 1..10000");
+    }
+    if (FLAGS_threads < 1 || FLAGS_threads > 64) {
+      return fgs::Status::Error("--threads must be in 1..64");
+    }
+    if (FLAGS_solver != "fgs" && FLAGS_solver != "ceres") {
+      return fgs::Status::Error("--solver must be fgs or ceres, not '" +
+                                FLAGS_solver + "'");
+    }
+    FGS_RETURN_IF_ERROR(fgs::ExpandPairedPathLists(
+        "logs", FLAGS_logs, "truths", FLAGS_truths, &log_list, &truth_list));
+    std::vector<std::pair<std::string, std::string>> inputs = {
+        {"setup", FLAGS_setup}};
+    for (const std::string& p : log_list.paths) inputs.push_back({"logs", p});
+    for (const std::string& p : truth_list.paths) {
+      inputs.push_back({"truths", p});
+    }
+    FGS_RETURN_IF_ERROR(fgs::CheckOutputs(inputs, {{"out", FLAGS_out}}));
+    FGS_RETURN_IF_ERROR(fgs::LoadSetup(FLAGS_setup, &setup));
+    return fgs::CheckCalibrationTargets(setup);
+  };
+  fgs::Status s = fgs::AgreeOnStatus(exchange, check());
   if (!s.ok()) return Fail(s);
   const std::vector<std::string>& log_paths = log_list.paths;
   const std::vector<std::string>& truth_paths = truth_list.paths;
-  {
-    std::vector<std::pair<std::string, std::string>> inputs = {
-        {"setup", FLAGS_setup}};
-    for (const std::string& p : log_paths) inputs.push_back({"logs", p});
-    for (const std::string& p : truth_paths) inputs.push_back({"truths", p});
-    if (s = fgs::CheckOutputs(inputs, {{"out", FLAGS_out}}); !s.ok())
-      return Fail(s);
-  }
-  fgs::CalibratorOptions options;
   options.estimate_noise = FLAGS_estimate_noise;
   options.allow_unobservable = FLAGS_allow_unobservable;
   options.allow_unconverged = FLAGS_allow_unconverged;
@@ -121,9 +125,6 @@ int main(int argc, char** argv) {
   options.progress = fgs::ProgramProgress(FLAGS_quiet || rank != 0,
                                           exchange != nullptr ? 0.0 : 2.0);
 
-  fgs::Setup setup;
-  if (s = fgs::LoadSetup(FLAGS_setup, &setup); !s.ok()) return Fail(s);
-  if (s = fgs::CheckCalibrationTargets(setup); !s.ok()) return Fail(s);
   std::vector<fgs::CalibrationLog> logs;
   if (s = fgs::LoadFleetShare(setup, log_paths, truth_paths, exchange, &logs,
                               &options.share);

@@ -64,6 +64,9 @@ int SmoothFleet(const fgs::SmootherOptions& smoother,
   fgs::Status s = fgs::ExpandPathList("logs", FLAGS_logs, &logs);
   fgs::Setup setup;
   if (s.ok()) s = fgs::LoadSetup(FLAGS_setup, &setup);
+  // Agreed by every rank (one that stopped alone would leave the others
+  // waiting).
+  s = fgs::AgreeOnStatus(exchange, s);
   if (!s.ok()) return Fail(s);
   fgs::SmoothManyOptions options;
   options.smoother = smoother;
