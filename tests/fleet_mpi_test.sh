@@ -82,6 +82,33 @@ $(diff one.yaml many.yaml)"
   echo "same answer on 1, 2 and 3 ranks ($*): $(head -1 one.txt)"
 }
 
+# One process fails with a message matching PATTERN; so does mpirun at each
+# rank count, with the same one-line message, without hanging or writing.
+same_failure() {  # PATTERN "NP ..." fgs_calibrate's arguments (without --out)
+  local pattern="$1" counts="$2"
+  shift 2
+  rm -f one.yaml many.yaml
+  set +e
+  "$calibrate" "$@" --out=one.yaml > /dev/null 2> one.err
+  local one=$?
+  set -e
+  [ "$one" -ne 0 ] || fail "one process accepted it ($*)"
+  grep -q "$pattern" one.err || fail "one process: $(cat one.err)"
+  for np in $counts; do
+    set +e
+    run_mpi "$np" "$@" --out=many.yaml > /dev/null 2> many.err
+    local many=$?
+    set -e
+    [ "$many" -ne 124 ] || fail "-np $np hung ($*)"
+    [ "$many" -ne 0 ] || fail "-np $np accepted it ($*)"
+    diff -u <(grep 'error' one.err) <(grep 'error' many.err) ||
+      fail "-np $np: another message ($*)"
+    [ "$(grep -c error many.err)" -eq 1 ] ||
+      fail "-np $np: not one line: $(cat many.err)"
+    [ ! -e many.yaml ] && [ ! -e one.yaml ] || fail "-np $np wrote an output"
+  done
+}
+
 case "$case_name" in
   same_answer)
     make_fleet "$source_dir/data/radar/setup.yaml" 5
@@ -140,27 +167,7 @@ EOF
     cp "$source_dir/data/radar/setup.yaml" setup.yaml
     # Line 40 of the last log: a value that is not a number.
     sed -i '40s/,[^,]*$/,not_a_number/' log4.csv
-    set +e
-    "$calibrate" --setup=setup.yaml --logs=@logs.txt --out=one.yaml \
-      > /dev/null 2> one.err
-    one=$?
-    set -e
-    [ "$one" -ne 0 ] || fail "one process accepted the bad row"
-    grep -q 'log4.csv:40:' one.err || fail "one process: $(cat one.err)"
-    for np in 1 2 3 4; do
-      set +e
-      run_mpi "$np" --setup=setup.yaml --logs=@logs.txt --out=many.yaml \
-        > /dev/null 2> many.err
-      many=$?
-      set -e
-      [ "$many" -ne 0 ] || fail "-np $np accepted the bad row"
-      [ "$many" -ne 124 ] || fail "-np $np hung"
-      diff -u <(grep 'error' one.err) <(grep 'error' many.err) ||
-        fail "-np $np: another message"
-      [ "$(grep -c error many.err)" -eq 1 ] ||
-        fail "-np $np: not one line: $(cat many.err)"
-      [ ! -e many.yaml ] || fail "-np $np wrote an output"
-    done
+    same_failure 'log4.csv:40:' "1 2 3 4" --setup=setup.yaml --logs=@logs.txt
     echo "bad row: $(grep error many.err)"
     # A row that reading accepts but the graph of its log does not (an
     # integrated sensor's row 1e-7 s after its previous one, within the
@@ -173,27 +180,8 @@ EOF
     line="$(grep -n ',wheel,' log3.csv | sed -n 2p | cut -d: -f1)"
     t="$(sed -n "${line}p" log3.csv | cut -d, -f1)"
     sed -i "${line}a ${t}.0000001,wheel,0.1" log3.csv
-    rm -f one.yaml many.yaml
-    set +e
-    "$calibrate" --setup=wheel.yaml --logs=@logs.txt --out=one.yaml \
-      > /dev/null 2> one.err
-    one=$?
-    set -e
-    [ "$one" -ne 0 ] || fail "one process accepted the close wheel row"
-    grep -q "log3.csv:$((line + 1)):.*shares the state" one.err ||
-      fail "one process: $(cat one.err)"
-    for np in 2 3; do
-      set +e
-      run_mpi "$np" --setup=wheel.yaml --logs=@logs.txt --out=many.yaml \
-        > /dev/null 2> many.err
-      many=$?
-      set -e
-      [ "$many" -ne 124 ] || fail "-np $np hung on a graph fault"
-      [ "$many" -ne 0 ] || fail "-np $np accepted the close wheel row"
-      diff -u <(grep 'error' one.err) <(grep 'error' many.err) ||
-        fail "-np $np: another message for the graph fault"
-      [ ! -e many.yaml ] || fail "-np $np wrote an output"
-    done
+    same_failure "log3.csv:$((line + 1)):.*shares the state" "2 3" \
+      --setup=wheel.yaml --logs=@logs.txt
     echo "graph fault: $(grep error many.err)"
     set +e
     run_mpi 5 --setup=setup.yaml --logs=log1.csv,log2.csv --out=many.yaml \
