@@ -4,11 +4,12 @@
 // would leave a rank without logs (a hang-free error, but no run) or put
 // most rows on one rank.
 
+#include "solver/fleet_share.h"
+
 #include <cstdint>
 #include <vector>
 
 #include "gtest/gtest.h"
-#include "solver/fleet_share.h"
 
 namespace fgs {
 namespace {
@@ -22,8 +23,7 @@ TEST(SplitLogs, EqualLogsSplitEvenly) {
 
 TEST(SplitLogs, CutsByRowsNotByCount) {
   // 100 + 1 + 1 = 102 of 204 rows: the cut after the third log.
-  EXPECT_EQ(SplitLogs({100, 1, 1, 1, 1, 100}, 2),
-            (std::vector<int>{0, 3, 6}));
+  EXPECT_EQ(SplitLogs({100, 1, 1, 1, 1, 100}, 2), (std::vector<int>{0, 3, 6}));
   // One log longer than a share: it gets a rank of its own.
   EXPECT_EQ(SplitLogs({1000, 1, 1}, 2), (std::vector<int>{0, 1, 3}));
   EXPECT_EQ(SplitLogs({1, 1, 1000}, 2), (std::vector<int>{0, 2, 3}));
