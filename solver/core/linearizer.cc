@@ -15,48 +15,108 @@ namespace fgs {
 
 namespace {
 
-// The tail is the run of constant biases and scales at the end (all of the
-// blocks, if that is all there is: then one empty segment before it); the
-// segments are the runs of one log's (source's) blocks before it, joined
-// where a residual spans two.
-BlockPartition FindPartition(const LeastSquares& problem,
-                             const std::vector<int>& blocks,
-                             const std::vector<int>& position,
-                             int num_threads) {
-  const int n = static_cast<int>(blocks.size());
-  auto is_shared = [&](int i) {
-    const BlockKind kind = problem.parameter(blocks[i]).kind;
-    return kind == BlockKind::kBias || kind == BlockKind::kScale;
-  };
-  int tail = n;
-  while (tail > 0 && is_shared(tail - 1)) --tail;
-  std::vector<int> begins(1, 0), segment_of(n, 0);
-  for (int i = 1; i < tail; ++i) {
-    if (problem.parameter(blocks[i]).source !=
-        problem.parameter(blocks[i - 1]).source) {
-      begins.push_back(i);
-    }
-    segment_of[i] = static_cast<int>(begins.size()) - 1;
+bool IsShared(const LeastSquares& problem, int block) {
+  const BlockKind kind = problem.parameter(block).kind;
+  return kind == BlockKind::kBias || kind == BlockKind::kScale;
+}
+
+// A residual of a log: one with a block that is not shared.
+bool OfALog(const LeastSquares& problem, int r) {
+  for (int k = 0; k < problem.num_blocks(r); ++k) {
+    if (!IsShared(problem, problem.blocks(r)[k])) return true;
   }
-  std::vector<char> join(begins.size(), 0);
+  return false;
+}
+
+// The position of a residual's first ordered block, or INT_MAX.
+int FirstOrdered(const LeastSquares& problem, const std::vector<int>& position,
+                 int r) {
+  int first = INT_MAX;
+  for (int k = 0; k < problem.num_blocks(r); ++k) {
+    const int pos = position[problem.blocks(r)[k]];
+    if (pos >= 0) first = std::min(first, pos);
+  }
+  return first;
+}
+
+struct Partition {
+  BlockPartition partition;
+  std::map<int, int> segment_of_source;  // each log's segment
+};
+
+// The tail is the run of constant biases and scales at the end (all of the
+// blocks, if that is all there is). The segments are the runs of one log's
+// (source's) blocks before it, and an empty run for each log with rows but
+// no block before the tail (its states held, by a full truth), in log
+// order among the others when they are in log order; runs are joined where
+// a residual spans two.
+Partition FindPartition(const LeastSquares& problem,
+                        const std::vector<int>& blocks,
+                        const std::vector<int>& position, int num_threads) {
+  const int n = static_cast<int>(blocks.size());
+  int tail = n;
+  while (tail > 0 && IsShared(problem, blocks[tail - 1])) --tail;
+  // The runs, as (log, first block), ascending in their first block.
+  std::vector<std::pair<int, int>> runs;
+  for (int i = 0; i < tail; ++i) {
+    const int source = problem.parameter(blocks[i]).source;
+    if (runs.empty() || runs.back().first != source)
+      runs.push_back({source, i});
+  }
+  // (Runs split where the log changes, so sorted means each log once.)
+  const bool in_log_order = std::is_sorted(runs.begin(), runs.end());
+  if (in_log_order) {
+    std::set<int> empty;
+    for (int r = 0; r < problem.num_residual_blocks(); ++r) {
+      if (FirstOrdered(problem, position, r) < tail || !OfALog(problem, r)) {
+        continue;
+      }
+      const int source = problem.residual(r).source;
+      const auto at = std::lower_bound(runs.begin(), runs.end(),
+                                       std::make_pair(source, INT_MIN));
+      if (at == runs.end() || at->first != source) empty.insert(source);
+    }
+    for (int source : empty) {
+      auto at = std::lower_bound(runs.begin(), runs.end(),
+                                 std::make_pair(source, INT_MIN));
+      const int begin = at == runs.end() ? tail : at->second;
+      runs.insert(at, {source, begin});
+    }
+  }
+  if (runs.empty()) runs.push_back({0, 0});  // one empty segment
+  // The run of each block before the tail: the last that begins at or
+  // before it (an empty run begins where the next one does).
+  std::vector<int> run_begin;
+  for (const auto& run : runs) run_begin.push_back(run.second);
+  auto run_of = [&](int pos) {
+    return static_cast<int>(
+               std::upper_bound(run_begin.begin(), run_begin.end(), pos) -
+               run_begin.begin()) -
+           1;
+  };
+  std::vector<char> join(runs.size(), 0);
   for (int r = 0; r < problem.num_residual_blocks(); ++r) {
-    int lo = INT_MAX, hi = -1;  // the segments of its blocks
+    int lo = INT_MAX, hi = -1;  // the runs of its blocks
     for (int k = 0; k < problem.num_blocks(r); ++k) {
       const int pos = position[problem.blocks(r)[k]];
       if (pos < 0 || pos >= tail) continue;
-      lo = std::min(lo, segment_of[pos]);
-      hi = std::max(hi, segment_of[pos]);
+      lo = std::min(lo, run_of(pos));
+      hi = std::max(hi, run_of(pos));
     }
     for (int s = lo; s < hi; ++s) join[s] = 1;
   }
-  BlockPartition partition;
-  partition.segment_begin.assign(1, 0);
-  for (size_t s = 1; s < begins.size(); ++s) {
-    if (!join[s - 1]) partition.segment_begin.push_back(begins[s]);
+  Partition out;
+  BlockPartition& partition = out.partition;
+  for (size_t s = 0; s < runs.size(); ++s) {
+    if (s == 0 || !join[s - 1])
+      partition.segment_begin.push_back(runs[s].second);
+    out.segment_of_source.emplace(
+        runs[s].first, static_cast<int>(partition.segment_begin.size()) - 1);
   }
+  partition.segment_begin[0] = 0;
   partition.tail_begin = tail;
   partition.num_threads = std::max(1, num_threads);
-  return partition;
+  return out;
 }
 
 }  // namespace
@@ -74,94 +134,17 @@ Ordering::Ordering(const LeastSquares& problem, std::vector<int> blocks,
     sizes_.push_back(b.TangentSize());
     offsets_.push_back(offsets_.back() + sizes_.back());
   }
-  partition_ = FindPartition(problem, blocks_, position_, num_threads);
+  const Partition found =
+      FindPartition(problem, blocks_, position_, num_threads);
+  partition_ = found.partition;
   partition_.exchange = exchange;
-  // Each residual of a log (one with a block that is not shared) in its
-  // log's segment: the segment of its first ordered block, else the one
-  // of its log, made empty for it if the log has no ordered blocks (a log
-  // a full truth holds); a residual of shared blocks alone in the tail.
-  // So each log's rows stay with the log (on its MPI rank), and the tail's
-  // are the same on every rank.
-  const int n = static_cast<int>(blocks_.size());
-  auto is_shared = [&](int b) {
-    const BlockKind kind = problem.parameter(b).kind;
-    return kind == BlockKind::kBias || kind == BlockKind::kScale;
-  };
-  auto first_ordered = [&](int r) {
-    int first = INT_MAX;
-    for (int k = 0; k < problem.num_blocks(r); ++k) {
-      const int pos = position_[problem.blocks(r)[k]];
-      if (pos >= 0) first = std::min(first, pos);
-    }
-    return first;
-  };
-  auto of_a_log = [&](int r) {
-    for (int k = 0; k < problem.num_blocks(r); ++k) {
-      if (!is_shared(problem.blocks(r)[k])) return true;
-    }
-    return false;
-  };
-  const int tail_begin = partition_.tail_begin;
-  // Each log's segment (of its blocks; joined segments hold several logs),
-  // and the logs with rows but no ordered block in a segment.
-  const std::vector<int> begins = partition_.segment_begin;
-  std::map<int, int> segment_of_source;
-  for (int s = 0, i = 0; s < static_cast<int>(begins.size()); ++s) {
-    const int end =
-        s + 1 < static_cast<int>(begins.size()) ? begins[s + 1] : tail_begin;
-    for (; i < end; ++i) {
-      segment_of_source.emplace(problem.parameter(blocks_[i]).source, s);
-    }
-  }
-  std::set<int> missing;
-  for (int r = 0; r < problem.num_residual_blocks(); ++r) {
-    const int first = first_ordered(r);
-    if ((first == INT_MAX || first >= tail_begin) && of_a_log(r) &&
-        segment_of_source.count(problem.residual(r).source) == 0) {
-      missing.insert(problem.residual(r).source);
-    }
-  }
-  // An empty segment for each, in log order among the others (which are in
-  // log order: the calibrator orders the logs' blocks so), beginning where
-  // the next one does.
-  std::vector<std::pair<int, int>> keyed;  // (its first log, segment)
-  bool ascending = true;
-  for (int s = 0; s < static_cast<int>(begins.size()); ++s) {
-    if (begins[s] >= tail_begin) continue;  // empty: no blocks at all
-    const int source = problem.parameter(blocks_[begins[s]]).source;
-    ascending = ascending && (keyed.empty() || keyed.back().first < source);
-    keyed.push_back({source, s});
-  }
-  if (!missing.empty() && ascending) {
-    for (int source : missing) keyed.push_back({source, -1});
-    std::sort(keyed.begin(), keyed.end());
-    std::vector<int> new_begins(keyed.size(), tail_begin);
-    for (int k = static_cast<int>(keyed.size()) - 1; k >= 0; --k) {
-      const int s = keyed[k].second;
-      new_begins[k] =
-          s >= 0 ? begins[s]
-                 : (k + 1 < static_cast<int>(keyed.size()) ? new_begins[k + 1]
-                                                           : tail_begin);
-    }
-    new_begins[0] = 0;  // the first (maybe empty) segment begins at 0
-    partition_.segment_begin = new_begins;
-    segment_of_source.clear();
-    for (int k = 0; k < static_cast<int>(keyed.size()); ++k) {
-      const int s = keyed[k].second;
-      const int end = s < 0                                     ? 0
-                      : s + 1 < static_cast<int>(begins.size()) ? begins[s + 1]
-                                                                : tail_begin;
-      if (s < 0) {
-        segment_of_source.emplace(keyed[k].first, k);
-        continue;
-      }
-      for (int i = begins[s]; i < end; ++i) {
-        segment_of_source.emplace(problem.parameter(blocks_[i]).source, k);
-      }
-    }
-  }
+  // Each residual of a log in its log's segment: the segment of its first
+  // ordered block, else its log's (part 0 if the log has none); a residual
+  // of shared blocks alone in the tail. So each log's rows stay with the
+  // log (on its MPI rank), and the tail's are the same on every rank.
   const int tail_part = num_parts() - 1;
-  std::vector<int> part_of(n, tail_part);
+  const int tail_begin = partition_.tail_begin;
+  std::vector<int> part_of(blocks_.size(), tail_part);
   for (int s = 0, i = 0; s < tail_part; ++s) {
     const int end =
         s + 1 < tail_part ? partition_.segment_begin[s + 1] : tail_begin;
@@ -169,13 +152,13 @@ Ordering::Ordering(const LeastSquares& problem, std::vector<int> blocks,
   }
   part_residuals_.assign(num_parts(), {});
   for (int r = 0; r < problem.num_residual_blocks(); ++r) {
-    const int first = first_ordered(r);
+    const int first = FirstOrdered(problem, position_, r);
     int part = tail_part;
-    if (first != INT_MAX && first < tail_begin) {
+    if (first < tail_begin) {
       part = part_of[first];
-    } else if (of_a_log(r)) {
-      const auto it = segment_of_source.find(problem.residual(r).source);
-      part = it != segment_of_source.end() ? it->second : 0;
+    } else if (OfALog(problem, r)) {
+      const auto it = found.segment_of_source.find(problem.residual(r).source);
+      part = it != found.segment_of_source.end() ? it->second : 0;
     }
     part_residuals_[part].push_back(r);
   }
