@@ -1,8 +1,8 @@
 #include "solver/fleet_share.h"
 
+#include <algorithm>
 #include <cmath>
-#include <cstdio>
-#include <memory>
+#include <filesystem>
 
 #include "glog/logging.h"
 
@@ -34,40 +34,28 @@ std::vector<int> SplitLogs(const std::vector<int64_t>& rows, int ranks) {
   return first;
 }
 
-Status CountLines(const std::string& path, int64_t* lines) {
-  *lines = 0;
-  std::unique_ptr<FILE, int (*)(FILE*)> f(std::fopen(path.c_str(), "rb"),
-                                          &std::fclose);
-  if (f == nullptr) return Status::AtLine(path, 0, "cannot be read");
-  char buffer[1 << 16];
-  size_t got = 0;
-  while ((got = std::fread(buffer, 1, sizeof(buffer), f.get())) > 0) {
-    for (size_t i = 0; i < got; ++i) *lines += buffer[i] == '\n';
-  }
-  if (std::ferror(f.get())) return Status::AtLine(path, 0, "cannot be read");
-  return Status::Ok();
-}
-
 void ShareOfLogs(const std::vector<std::string>& log_paths,
                  const Exchange* exchange, int* begin, int* end) {
   const int n = static_cast<int>(log_paths.size());
   *begin = 0;
   *end = n;
   if (exchange == nullptr || exchange->size() == 1) return;
-  const int ranks = exchange->size();
-  std::vector<double> mine;
-  for (int i = exchange->rank(); i < n; i += ranks) {
-    int64_t lines = 0;
-    if (!CountLines(log_paths[i], &lines).ok()) lines = 0;
-    mine.insert(mine.end(),
-                {static_cast<double>(i), static_cast<double>(lines)});
+  // The files' sizes stand for their rows (the logs share one setup, so a
+  // row takes about the same bytes in each), without reading them twice.
+  // Rank 0's, so that every rank makes the same split.
+  std::vector<double> sizes;
+  if (exchange->rank() == 0) {
+    for (const std::string& path : log_paths) {
+      std::error_code error;
+      const std::uintmax_t bytes = std::filesystem::file_size(path, error);
+      sizes.push_back(error ? 0.0 : static_cast<double>(bytes));
+    }
   }
   std::vector<double> all;
-  exchange->AllGather(mine, &all);
-  std::vector<int64_t> rows(n, 0);
-  for (size_t k = 0; k + 1 < all.size(); k += 2) {
-    rows[static_cast<int>(all[k])] = static_cast<int64_t>(all[k + 1]);
-  }
+  exchange->AllGather(sizes, &all);
+  CHECK_EQ(all.size(), static_cast<size_t>(n));
+  const std::vector<int64_t> rows(all.begin(), all.end());
+  const int ranks = exchange->size();
   const std::vector<int> first = SplitLogs(rows, std::min(ranks, n));
   const int r = exchange->rank();
   *begin = r < static_cast<int>(first.size()) - 1 ? first[r] : n;

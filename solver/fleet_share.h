@@ -19,16 +19,14 @@ namespace fgs {
 // The first log of each of `ranks` contiguous runs, and the end (ranks + 1
 // values): each run at least one log, the cuts where the running total of
 // rows comes closest to r / ranks of the whole. ranks <= rows.size().
+// (rows: any weight proportional to them.)
 std::vector<int> SplitLogs(const std::vector<int64_t>& rows, int ranks);
 
-// The lines of a file (its rows, near enough: one header line more), or
-// an error naming it.
-Status CountLines(const std::string& path, int64_t* lines);
-
 // This rank's run of the logs, [*begin, *end), balanced by their rows
-// (SplitLogs; each rank counts every size()-th log; a log that cannot be
-// read counts as one row, and its reader says why). All logs without an
-// exchange. Collective.
+// (SplitLogs), the files' sizes standing for them (one setup: about the
+// same bytes a row); a file that cannot be read counts as one, and its
+// reader says why. All logs without an exchange. Collective: rank 0's sizes
+// for every rank.
 void ShareOfLogs(const std::vector<std::string>& log_paths,
                  const Exchange* exchange, int* begin, int* end);
 
