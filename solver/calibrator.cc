@@ -134,10 +134,11 @@ Status LogsOnlyCovariances(JointProblem& jp,
 
 // Solves the joint problem; a shared block the problem does not determine
 // (no prior, no information) is returned in *undetermined (else -1).
+// fleet_rows: the rows of every rank's logs (for the progress lines).
 Status RunPass(const Setup& setup, const std::vector<CalibrationLog>& logs,
                const std::vector<SharedBlock>& shared_blocks,
                const std::set<int>& held, const Pass* warm,
-               const CalibratorOptions& options, Pass* pass,
+               const CalibratorOptions& options, int fleet_rows, Pass* pass,
                int* undetermined) {
   *undetermined = -1;
   pass->jp = std::make_unique<JointProblem>(setup);
@@ -161,14 +162,9 @@ Status RunPass(const Setup& setup, const std::vector<CalibrationLog>& logs,
   so.progress = options.progress;
   so.scale_log_det = options.scale_log_det;
   so.exchange = exchange;
-  {
-    double rows = 0.0, counts[2];
-    for (const CalibrationLog& log : logs) rows += log.rows.size();
-    SumOverParts(exchange, 2, {static_cast<double>(logs.size()), rows},
-                 {0.0, 0.0}, counts);
-    so.logs = static_cast<int>(counts[0]);
-    so.rows = counts[1];
-  }
+  so.logs = options.share.num_logs > 0 ? options.share.num_logs
+                                       : static_cast<int>(logs.size());
+  so.rows = fleet_rows;
   const Status s = SolveInStages(&jp.problem(),
                                  warm == nullptr ? states : std::vector<int>(),
                                  pass->order, so, &pass->solved);
@@ -330,6 +326,12 @@ Status Calibrate(const Setup& setup, const std::vector<CalibrationLog>& logs,
         "process only, not on several MPI ranks");
   }
 
+  // Every rank's rows.
+  double rows = 0.0, fleet_rows = 0.0;
+  for (const CalibrationLog& log : logs) rows += log.rows.size();
+  SumOverParts(exchange, 1, {rows}, {0.0}, &fleet_rows);
+  result->num_rows = static_cast<int>(fleet_rows);
+
   Setup work = setup;
   std::set<int> held;
   std::unique_ptr<Pass> pass;
@@ -338,7 +340,8 @@ Status Calibrate(const Setup& setup, const std::vector<CalibrationLog>& logs,
     auto next = std::make_unique<Pass>();
     int undetermined = -1;
     FGS_RETURN_IF_ERROR(RunPass(work, logs, shared_blocks, held, pass.get(),
-                                options, next.get(), &undetermined));
+                                options, result->num_rows, next.get(),
+                                &undetermined));
     result->iterations += next->solved.iterations;
     ++result->solves;
     if (undetermined >= 0) {
@@ -392,15 +395,10 @@ Status Calibrate(const Setup& setup, const std::vector<CalibrationLog>& logs,
   result->fit = pass->fit;
   result->gated = GatherGatedRows(exchange, jp.gated(),
                                   static_cast<int>(setup.sensors.size()));
-  double counts[2] = {0.0, 0.0};
-  for (const auto& g : jp.graphs()) counts[0] += g->num_states();
-  for (const CalibrationLog& log : logs) counts[1] += log.rows.size();
-  {
-    double sums[2];
-    SumOverParts(exchange, 2, {counts[0], counts[1]}, {0.0, 0.0}, sums);
-    result->num_states = static_cast<int>(sums[0]);
-    result->num_rows = static_cast<int>(sums[1]);
-  }
+  double states = 0.0, fleet_states = 0.0;
+  for (const auto& g : jp.graphs()) states += g->num_states();
+  SumOverParts(exchange, 1, {states}, {0.0}, &fleet_states);
+  result->num_states = static_cast<int>(fleet_states);
   for (size_t i = 0; i < shared_blocks.size(); ++i) {
     const SharedBlock& b = shared_blocks[i];
     if (!b.target) continue;
