@@ -26,7 +26,9 @@
 #include <cstdlib>
 #include <filesystem>
 #include <fstream>
+#include <memory>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "benchmark/benchmark.h"
@@ -39,71 +41,6 @@
 
 namespace fgs {
 namespace {
-
-// The logs, written once per size into a temporary folder.
-struct Fleet {
-  Setup setup;
-  PathList logs;
-  std::string dir;
-};
-
-// The fleets made, removed with their folders at exit.
-struct Fleets {
-  std::vector<std::pair<std::pair<int, double>, Fleet*>> made;
-  ~Fleets() {
-    for (auto& [key, fleet] : made) {
-      std::error_code ignored;
-      std::filesystem::remove_all(fleet->dir, ignored);
-      delete fleet;
-    }
-  }
-};
-
-const Fleet& MakeFleet(int num_logs, double seconds) {
-  static Fleets fleets;
-  auto& made = fleets.made;
-  for (const auto& [key, fleet] : made) {
-    if (key.first == num_logs && key.second == seconds) return *fleet;
-  }
-  auto* fleet = new Fleet;
-  const Status s = LoadSetup(
-      std::string(FGS_SOURCE_DIR) + "/data/turn/setup.yaml", &fleet->setup);
-  if (!s.ok()) std::fprintf(stderr, "%s\n", s.message().c_str());
-  char tmpl[] = "/tmp/fgs_fleet_bench_XXXXXX";
-  fleet->dir = mkdtemp(tmpl);
-  fleet->logs.flag = "logs";
-  for (int i = 0; i < num_logs; ++i) {
-    Simulation sim;
-    if (!Simulate(fleet->setup, seconds, 100 + i, &sim).ok()) continue;
-    const std::string path = fleet->dir + "/log_" + std::to_string(i) + ".csv";
-    if (!WriteLog(path, fleet->setup, sim.rows).ok()) continue;
-    fleet->logs.paths.push_back(path);
-    fleet->logs.list_files.push_back("");
-    fleet->logs.lines.push_back(i + 1);
-  }
-  made.push_back({{num_logs, seconds}, fleet});
-  return *fleet;
-}
-
-void BM_SmoothMany(benchmark::State& state) {
-  const Fleet& fleet =
-      MakeFleet(static_cast<int>(state.range(0)), state.range(1));
-  SmoothManyOptions options;
-  options.num_threads = static_cast<int>(state.range(2));
-  options.out_dir = fleet.dir + "/out";
-  std::vector<LogSmoothing> results;
-  for (auto _ : state) {
-    const Status s = SmoothMany(fleet.setup, fleet.logs, options, &results);
-    if (!s.ok() || CountFailed(results) > 0) {
-      state.SkipWithError(s.ok() ? "a log failed" : s.message().c_str());
-      break;
-    }
-  }
-  double rows = 0.0;
-  for (const LogSmoothing& r : results) rows += r.rows;
-  state.counters["rows_per_s"] =
-      benchmark::Counter(rows, benchmark::Counter::kIsIterationInvariantRate);
-}
 
 // data/radar's setup with a true gnss offset for the simulator.
 constexpr char kRadarSetup[] = R"(
@@ -126,24 +63,97 @@ sensors:
     rate: 1.0
 )";
 
-void BM_Calibrate(benchmark::State& state) {
-  static Setup setup;
-  static std::vector<CalibrationLog> logs;
-  const size_t num_logs = static_cast<size_t>(state.range(0));
-  const double seconds = static_cast<double>(state.range(1));
-  if (logs.size() != num_logs || logs.empty() ||
-      logs[0].rows.back().t < seconds - 1.0) {
-    logs.clear();
-    const Status s = ParseSetup(kRadarSetup, "radar.yaml", &setup);
-    if (!s.ok()) std::fprintf(stderr, "%s\n", s.message().c_str());
-    for (size_t i = 0; i < num_logs; ++i) {
-      Simulation sim;
-      if (!Simulate(setup, seconds, 1 + i, &sim).ok()) continue;
-      CalibrationLog log;
-      log.path = "log" + std::to_string(i + 1) + ".csv";
-      log.rows = std::move(sim.rows);
-      logs.push_back(std::move(log));
+// The logs of a setup (data/turn's, or kRadarSetup), simulated once per
+// size into a temporary folder with a list file logs.txt, seeds first_seed
+// on; the radar fleet's folder also holds setup.yaml, the setup without its
+// truth, to calibrate with. Removed at exit.
+struct Fleet {
+  Setup setup;
+  PathList logs;
+  std::string dir;
+};
+
+enum class FleetSetup { kTurn, kRadar };
+
+const Fleet& MakeFleet(FleetSetup which, int num_logs, double seconds) {
+  using Key = std::tuple<FleetSetup, int, double>;
+  static struct Fleets {
+    std::vector<std::pair<Key, std::unique_ptr<Fleet>>> made;
+    ~Fleets() {
+      for (auto& [key, fleet] : made) {
+        std::error_code ignored;
+        std::filesystem::remove_all(fleet->dir, ignored);
+      }
     }
+  } fleets;
+  const Key key{which, num_logs, seconds};
+  for (const auto& [k, fleet] : fleets.made) {
+    if (k == key) return *fleet;
+  }
+  auto fleet = std::make_unique<Fleet>();
+  const bool turn = which == FleetSetup::kTurn;
+  const Status s =
+      turn ? LoadSetup(std::string(FGS_SOURCE_DIR) + "/data/turn/setup.yaml",
+                       &fleet->setup)
+           : ParseSetup(kRadarSetup, "radar.yaml", &fleet->setup);
+  if (!s.ok()) std::fprintf(stderr, "%s\n", s.message().c_str());
+  char tmpl[] = "/tmp/fgs_fleet_bench_XXXXXX";
+  fleet->dir = mkdtemp(tmpl);
+  fleet->logs.flag = "logs";
+  std::ofstream list(fleet->dir + "/logs.txt");
+  const int first_seed = turn ? 100 : 1;
+  for (int i = 0; i < num_logs; ++i) {
+    Simulation sim;
+    if (!Simulate(fleet->setup, seconds, first_seed + i, &sim).ok()) continue;
+    const std::string name = "log" + std::to_string(i + 1) + ".csv";
+    const std::string path = fleet->dir + "/" + name;
+    if (!WriteLog(path, fleet->setup, sim.rows).ok()) continue;
+    fleet->logs.paths.push_back(path);
+    fleet->logs.list_files.push_back("");
+    fleet->logs.lines.push_back(i + 1);
+    list << name << "\n";
+  }
+  if (!turn) {
+    std::string text = kRadarSetup;
+    const std::string truth = ", true_value: [1.2, -0.8]";
+    text.erase(text.find(truth), truth.size());
+    std::ofstream(fleet->dir + "/setup.yaml") << text;
+  }
+  fleets.made.push_back({key, std::move(fleet)});
+  return *fleets.made.back().second;
+}
+
+void BM_SmoothMany(benchmark::State& state) {
+  const Fleet& fleet = MakeFleet(
+      FleetSetup::kTurn, static_cast<int>(state.range(0)), state.range(1));
+  SmoothManyOptions options;
+  options.num_threads = static_cast<int>(state.range(2));
+  options.out_dir = fleet.dir + "/out";
+  std::vector<LogSmoothing> results;
+  for (auto _ : state) {
+    const Status s = SmoothMany(fleet.setup, fleet.logs, options, &results);
+    if (!s.ok() || CountFailed(results) > 0) {
+      state.SkipWithError(s.ok() ? "a log failed" : s.message().c_str());
+      break;
+    }
+  }
+  double rows = 0.0;
+  for (const LogSmoothing& r : results) rows += r.rows;
+  state.counters["rows_per_s"] =
+      benchmark::Counter(rows, benchmark::Counter::kIsIterationInvariantRate);
+}
+
+void BM_Calibrate(benchmark::State& state) {
+  const Fleet& fleet =
+      MakeFleet(FleetSetup::kRadar, static_cast<int>(state.range(0)),
+                static_cast<double>(state.range(1)));
+  const Setup& setup = fleet.setup;  // its true_value is the simulator's only
+  static std::vector<CalibrationLog> logs;
+  static std::string loaded;
+  if (loaded != fleet.dir) {
+    const Status s = LoadCalibrationLogs(setup, fleet.logs.paths, {}, &logs);
+    if (!s.ok()) std::fprintf(stderr, "%s\n", s.message().c_str());
+    loaded = fleet.dir;
   }
   CalibratorOptions options;
   options.num_threads = static_cast<int>(state.range(2));
@@ -160,46 +170,11 @@ void BM_Calibrate(benchmark::State& state) {
       result.num_rows, benchmark::Counter::kIsIterationInvariantRate);
 }
 
-// The radar fleet as files with a list, once per size.
-std::string FleetList(int num_logs, double seconds) {
-  static std::vector<std::pair<std::pair<int, double>, std::string>> made;
-  static struct Cleanup {
-    ~Cleanup() {
-      for (auto& [key, dir] : made) {
-        std::error_code ignored;
-        std::filesystem::remove_all(dir, ignored);
-      }
-    }
-  } cleanup;
-  for (const auto& [key, dir] : made) {
-    if (key.first == num_logs && key.second == seconds) return dir;
-  }
-  Setup setup;
-  const Status s = ParseSetup(kRadarSetup, "radar.yaml", &setup);
-  if (!s.ok()) std::fprintf(stderr, "%s\n", s.message().c_str());
-  char tmpl[] = "/tmp/fgs_fleet_process_XXXXXX";
-  const std::string dir = mkdtemp(tmpl);
-  std::string list;
-  for (int i = 0; i < num_logs; ++i) {
-    Simulation sim;
-    if (!Simulate(setup, seconds, 1 + i, &sim).ok()) continue;
-    const std::string name = "log" + std::to_string(i + 1) + ".csv";
-    if (!WriteLog(dir + "/" + name, setup, sim.rows).ok()) continue;
-    list += name + "\n";
-  }
-  std::ofstream(dir + "/logs.txt") << list;
-  // The setup to calibrate with: the same, without the truth.
-  std::string text = kRadarSetup;
-  const std::string truth = ", true_value: [1.2, -0.8]";
-  text.erase(text.find(truth), truth.size());
-  std::ofstream(dir + "/setup.yaml") << text;
-  made.push_back({{num_logs, seconds}, dir});
-  return dir;
-}
-
 void BM_CalibrateProcess(benchmark::State& state) {
-  const std::string dir = FleetList(static_cast<int>(state.range(0)),
-                                    static_cast<double>(state.range(1)));
+  const std::string& dir =
+      MakeFleet(FleetSetup::kRadar, static_cast<int>(state.range(0)),
+                static_cast<double>(state.range(1)))
+          .dir;
   const int ranks = static_cast<int>(state.range(2));
   const std::string threads = std::to_string(state.range(3));
   const std::string program = std::string(FGS_BINARY_DIR) + "/fgs_calibrate";
