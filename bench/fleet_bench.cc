@@ -42,31 +42,10 @@
 namespace fgs {
 namespace {
 
-// data/radar's setup with a true gnss offset for the simulator.
-constexpr char kRadarSetup[] = R"(
-state: cv
-motion: {q: 0.2}
-prior:
-  t: 0.0
-  mean: [40, -30, -2, 3]
-  std: [5, 5, 2, 2]
-sensors:
-  radar:
-    type: range_bearing
-    position: [0, 0]
-    std: [0.5, 0.01]
-    rate: 2.0
-  gnss:
-    type: gnss_position
-    std: [1.5, 1.5]
-    bias: {model: constant, prior_std: [5, 5], true_value: [1.2, -0.8]}
-    rate: 1.0
-)";
-
-// The logs of a setup (data/turn's, or kRadarSetup), simulated once per
-// size into a temporary folder with a list file logs.txt, seeds first_seed
-// on; the radar fleet's folder also holds setup.yaml, the setup without its
-// truth, to calibrate with. Removed at exit.
+// The logs of a setup, simulated once per size into a temporary folder with
+// a list file logs.txt: data/turn's, or data/radar's with a true gnss offset
+// of (1.2, -0.8) to calibrate (its setup, without the truth, is the
+// folder's setup.yaml). Removed at exit.
 struct Fleet {
   Setup setup;
   PathList logs;
@@ -92,11 +71,17 @@ const Fleet& MakeFleet(FleetSetup which, int num_logs, double seconds) {
   }
   auto fleet = std::make_unique<Fleet>();
   const bool turn = which == FleetSetup::kTurn;
-  const Status s =
-      turn ? LoadSetup(std::string(FGS_SOURCE_DIR) + "/data/turn/setup.yaml",
-                       &fleet->setup)
-           : ParseSetup(kRadarSetup, "radar.yaml", &fleet->setup);
+  const std::string setup_path = std::string(FGS_SOURCE_DIR) + "/data/" +
+                                 (turn ? "turn" : "radar") + "/setup.yaml";
+  const Status s = LoadSetup(setup_path, &fleet->setup);
   if (!s.ok()) std::fprintf(stderr, "%s\n", s.message().c_str());
+  if (!turn) {
+    for (SensorSpec& sensor : fleet->setup.sensors) {
+      if (sensor.name != "gnss") continue;
+      sensor.bias.has_true_value = true;
+      sensor.bias.true_value = Eigen::Vector2d(1.2, -0.8);
+    }
+  }
   char tmpl[] = "/tmp/fgs_fleet_bench_XXXXXX";
   fleet->dir = mkdtemp(tmpl);
   fleet->logs.flag = "logs";
@@ -114,10 +99,7 @@ const Fleet& MakeFleet(FleetSetup which, int num_logs, double seconds) {
     list << name << "\n";
   }
   if (!turn) {
-    std::string text = kRadarSetup;
-    const std::string truth = ", true_value: [1.2, -0.8]";
-    text.erase(text.find(truth), truth.size());
-    std::ofstream(fleet->dir + "/setup.yaml") << text;
+    std::filesystem::copy_file(setup_path, fleet->dir + "/setup.yaml");
   }
   fleets.made.push_back({key, std::move(fleet)});
   return *fleets.made.back().second;
