@@ -19,6 +19,7 @@
 
 #include "glog/logging.h"
 #include "problems/log.h"
+#include "problems/output_file.h"
 #include "problems/trajectory.h"
 #include "solver/fleet_share.h"
 
@@ -222,11 +223,6 @@ std::string Take(const std::string& in, size_t* at) {
   *at = colon + 1 + n;
   return in.substr(colon + 1, n);
 }
-std::string Number(double v) {
-  char buf[32];
-  std::snprintf(buf, sizeof(buf), "%.17g", v);
-  return buf;
-}
 
 // Every rank's results (its run [begin, end) of the list) on every rank.
 void GatherResults(const Exchange* exchange, int begin, int end,
@@ -241,8 +237,8 @@ void GatherResults(const Exchange* exchange, int begin, int end,
                   static_cast<int>(r.status.ok())}) {
       Put(std::to_string(v), &mine);
     }
-    Put(Number(r.final_cost), &mine);
-    Put(Number(r.seconds), &mine);
+    Put(FormatDouble(r.final_cost), &mine);
+    Put(FormatDouble(r.seconds), &mine);
     Put(r.status.message(), &mine);
     Put(std::to_string(r.notes.size()), &mine);
     for (const std::string& n : r.notes) Put(n, &mine);
