@@ -171,8 +171,6 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
     double predicted = 0.5 * z2;
     if (damped)
       predicted += 0.5 * ordering.SquaredNorm(damping.cwiseProduct(dx));
-    // Finite on every rank (a step too long to square is no step either).
-    const bool finite = std::isfinite(ordering.SquaredNorm(dx));
     if (damped && predicted <= options.relative_tolerance * cost) {
       // The damped step cannot lower the cost measurably: judge the point
       // by the undamped system (no new linearisation).
@@ -182,6 +180,8 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
       continue;
     }
     testing = false;
+    // Finite on every rank (a step too long to square is no step either).
+    const bool finite = std::isfinite(ordering.SquaredNorm(dx));
     // The true curvature along the step, |J v|^2 + r^T r_vv (the residuals'
     // own second derivative), and the step scaled to the minimum of that
     // quadratic along it. Where the residuals at the solution are not small
