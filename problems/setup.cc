@@ -535,9 +535,13 @@ Status LoadSetup(const std::string& path, Setup* setup) {
   }
   // Read at most 16 MiB (a setup is a few kB; /dev/zero is not a setup).
   constexpr size_t kMaxSize = 16 << 20;
-  std::string text(kMaxSize + 1, '\0');
-  in.read(text.data(), static_cast<std::streamsize>(text.size()));
-  text.resize(static_cast<size_t>(in.gcount()));
+  // In chunks, so that a small file costs no 16 MiB buffer.
+  std::string text;
+  char chunk[1 << 16];
+  while (text.size() <= kMaxSize &&
+         in.read(chunk, sizeof(chunk)).gcount() > 0) {
+    text.append(chunk, static_cast<size_t>(in.gcount()));
+  }
   if (text.size() > kMaxSize) {
     return Status::AtLine(path, 0, "the setup is larger than 16 MiB");
   }

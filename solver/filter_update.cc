@@ -20,6 +20,10 @@ constexpr double kStartDistance = 3.0;
 // row passes without the full test.
 constexpr double kMaxLinearizationError = 1.0;
 constexpr double kScreen = 0.1;
+// An iterate that moved less than 1e-8 posterior standard deviations (its
+// square here) ends the iteration. Gauss-Newton's next step would be of
+// rounding size, which an absolute test would chase up to kMaxIterations.
+constexpr double kNegligibleStep = 1e-16;
 
 }  // namespace
 
@@ -89,13 +93,24 @@ double FilterUpdate::Merit(const std::vector<int>& rows,
   return std::isfinite(merit) ? merit : std::numeric_limits<double>::infinity();
 }
 
+double FilterUpdate::LinearizedMerit(const Eigen::VectorXd& s,
+                                     const Eigen::VectorXd& s_hat) const {
+  const Eigen::VectorXd d = Difference(s, s_hat);
+  double merit = 0.5 * d.dot(pss_ldlt_.solve(d));
+  for (int i = 0; i < r_.size(); ++i) merit += 0.5 * r_[i] * r_[i];
+  return std::isfinite(merit) ? merit : std::numeric_limits<double>::infinity();
+}
+
 double FilterUpdate::Iterate(const std::vector<int>& rows,
                              const Eigen::VectorXd& s_hat,
                              const Eigen::MatrixXd& P, Eigen::VectorXd* s) {
   const int ds = layout_.s_dim();
-  double merit = Merit(rows, *s, s_hat);
+  // at_s: r_ and J_ hold the rows at *s. A trial point is linearised
+  // right away, so that an accepted step needs no second evaluation there.
+  bool at_s = Linearize(rows, *s);
+  double merit = at_s ? LinearizedMerit(*s, s_hat) : Merit(rows, *s, s_hat);
   for (int it = 0; it < kMaxIterations && std::isfinite(merit); ++it) {
-    if (!Linearize(rows, *s)) break;
+    if (!at_s && !(at_s = Linearize(rows, *s))) break;
     const Eigen::VectorXd nu = -r_ - J_.leftCols(ds) * Difference(s_hat, *s);
     Eigen::MatrixXd S = J_ * P * J_.transpose();
     S.diagonal().array() += 1.0;
@@ -110,18 +125,28 @@ double FilterUpdate::Iterate(const std::vector<int>& rows,
     // solve with P_ss, whose condition number small process noises make
     // large, and the exact Kalman step of a linear update must pass.
     const double slack = 1e-9 * (1.0 + merit);
-    double next_merit = Merit(rows, next, s_hat);
+    // The step's squared length in the posterior's scale.
+    const double moved = step.dot(pss_ldlt_.solve(step)) +
+                         (J_.leftCols(ds) * step).squaredNorm();
+    bool at_next = Linearize(rows, next);
+    double next_merit =
+        at_next ? LinearizedMerit(next, s_hat) : Merit(rows, next, s_hat);
     for (int h = 0; h < kMaxHalvings && !(next_merit <= merit + slack); ++h) {
       next = *s + std::pow(0.5, h + 1) * step;
       Wrap(&next);
       next_merit = Merit(rows, next, s_hat);
+      at_next = false;
     }
-    if (!(next_merit <= merit + slack)) break;  // no step lowers the merit
-    const double moved = step.dot(pss_ldlt_.solve(step));
+    if (!(next_merit <= merit + slack)) {  // no step lowers the merit
+      at_s = false;                        // r_, J_ are at a trial point
+      break;
+    }
     *s = next;
     merit = next_merit;
-    if (moved < 1e-20) break;
+    at_s = at_next;
+    if (moved < kNegligibleStep) break;
   }
+  linearized_at_result_ = at_s;
   return merit;
 }
 
@@ -165,7 +190,8 @@ std::vector<Eigen::VectorXd> FilterUpdate::PositionStarts(
 }
 
 bool FilterUpdate::Linear(int row, const Eigen::VectorXd& s,
-                          const Eigen::MatrixXd& P) {
+                          const Eigen::MatrixXd& P, const double* r_at_s,
+                          const Eigen::Ref<const Eigen::MatrixXd>& J) {
   const MeasurementEntry& entry = graph_.measurements[row];
   const int n = layout_.n();
   // The row's inputs in s: the state, its interval start, its walk.
@@ -197,9 +223,8 @@ bool FilterUpdate::Linear(int row, const Eigen::VectorXd& s,
       eig.eigenvectors() *
       eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal();
   const int me = graph_.problem->residual(entry.residual).cost->num_residuals();
-  Eigen::VectorXd r0(me), r1(me);
-  Eigen::MatrixXd J(me, layout_.dim());
-  if (!layout_.EvaluateRow(entry, s, r0.data(), J)) return false;
+  const Eigen::Map<const Eigen::VectorXd> r0(r_at_s, me);
+  Eigen::VectorXd r1(me);
   Eigen::MatrixXd JL(me, k);
   for (int a = 0; a < k; ++a) {
     JL.col(a).setZero();
@@ -244,15 +269,19 @@ void FilterUpdate::Update(const std::vector<int>& rows, Eigen::VectorXd* s,
     // The best of the starts.
     Eigen::VectorXd best = s_hat;
     double best_merit = Iterate(use, s_hat, P_hat, &best);
+    bool linearized_at_best = linearized_at_result_;
     for (Eigen::VectorXd start : PositionStarts(use, s_hat, P_hat)) {
       const double merit = Iterate(use, s_hat, P_hat, &start);
       if (merit < best_merit) {
         best_merit = merit;
         best = start;
+        linearized_at_best = linearized_at_result_;
+      } else {
+        linearized_at_best = false;
       }
     }
     // The covariance with the Schmidt gain at the solution (Joseph form).
-    if (!Linearize(use, best)) break;
+    if (!linearized_at_best && !Linearize(use, best)) break;
     Eigen::MatrixXd S = J_ * P_hat * J_.transpose();
     S.diagonal().array() += 1.0;
     const Eigen::LLT<Eigen::MatrixXd> llt(S);
@@ -264,7 +293,15 @@ void FilterUpdate::Update(const std::vector<int>& rows, Eigen::VectorXd* s,
         IKJ * P_hat * IKJ.transpose() + K * K.transpose();
     if (!best.allFinite() || !P_post.allFinite()) break;
     std::vector<int> keep, drop;
-    for (int e : use) (Linear(e, best, P_post) ? keep : drop).push_back(e);
+    int at = 0;
+    for (int e : use) {
+      const int me = graph_.problem->residual(graph_.measurements[e].residual)
+                         .cost->num_residuals();
+      const bool linear =
+          Linear(e, best, P_post, r_.data() + at, J_.middleRows(at, me));
+      (linear ? keep : drop).push_back(e);
+      at += me;
+    }
     if (drop.empty()) {
       *s = best;
       *P = 0.5 * (P_post + P_post.transpose());

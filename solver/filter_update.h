@@ -56,14 +56,20 @@ class FilterUpdate {
   bool Linearize(const std::vector<int>& rows, const Eigen::VectorXd& s);
   double Merit(const std::vector<int>& rows, const Eigen::VectorXd& s,
                const Eigen::VectorXd& s_hat);
-  // The iterated update from `start`; returns its merit.
+  // The merit at s from the rows last linearised there (r_).
+  double LinearizedMerit(const Eigen::VectorXd& s,
+                         const Eigen::VectorXd& s_hat) const;
+  // The iterated update from `start`; returns its merit, and sets
+  // linearized_at_result_ if r_ and J_ hold the rows at the result.
   double Iterate(const std::vector<int>& rows, const Eigen::VectorXd& s_hat,
                  const Eigen::MatrixXd& P, Eigen::VectorXd* s);
   // Starts other than the prediction, from rows that give a position.
   std::vector<Eigen::VectorXd> PositionStarts(const std::vector<int>& rows,
                                               const Eigen::VectorXd& s_hat,
                                               const Eigen::MatrixXd& P);
-  bool Linear(int row, const Eigen::VectorXd& s, const Eigen::MatrixXd& P);
+  // r_at_s and J: the row's whitened residual and Jacobian at s.
+  bool Linear(int row, const Eigen::VectorXd& s, const Eigen::MatrixXd& P,
+              const double* r_at_s, const Eigen::Ref<const Eigen::MatrixXd>& J);
   // s - s^ with the angle components wrapped.
   Eigen::VectorXd Difference(const Eigen::VectorXd& a,
                              const Eigen::VectorXd& b) const;
@@ -77,6 +83,7 @@ class FilterUpdate {
   Eigen::VectorXd r_;
   Eigen::MatrixXd J_;
   std::vector<double> row_r_;
+  bool linearized_at_result_ = false;
 };
 
 }  // namespace fgs
