@@ -141,6 +141,18 @@ BlockQr MakeQr(const TestProblem& p) {
   return qr;
 }
 
+// Each input group's r, in the factorisation's group order.
+std::vector<Eigen::VectorXd> ResidualsByGroup(const BlockQr& qr) {
+  std::vector<Eigen::VectorXd> w(qr.num_input_groups());
+  std::vector<double> r, j_dx;
+  const Eigen::VectorXd zero = Eigen::VectorXd::Zero(qr.dim());
+  for (int g = 0; g < qr.num_input_groups(); ++g) {
+    qr.InputRows(g, zero, &r, &j_dx);
+    w[g] = Eigen::Map<const Eigen::VectorXd>(r.data(), r.size());
+  }
+  return w;
+}
+
 class BlockQrRandomChain : public ::testing::TestWithParam<int> {};
 
 TEST_P(BlockQrRandomChain, StepEqualsDenseLeastSquares) {
@@ -274,8 +286,11 @@ TEST_P(BlockQrRandomChain, DampedStepEqualsDenseDampedLeastSquares) {
     const double decrease = r.squaredNorm() - (r + j * step).squaredNorm() -
                             (d.cwiseProduct(step)).squaredNorm();
     EXPECT_NEAR(qr.SquaredZ(), decrease, 1e-9 * r.squaredNorm()) << lambda;
-    // SolveNormal: (J^T J + D^2)^-1 b.
-    EXPECT_LT((qr.SolveNormal(g) + expected).cwiseAbs().maxCoeff(),
+    // SolveNormalOfRows: (J^T J + D^2)^-1 J^T w, here with w = r (group by
+    // group as the factorisation holds them), so J^T w = g.
+    EXPECT_LT((qr.SolveNormalOfRows(ResidualsByGroup(qr)) + expected)
+                  .cwiseAbs()
+                  .maxCoeff(),
               1e-9 * expected.cwiseAbs().maxCoeff())
         << lambda;
   }
@@ -464,6 +479,7 @@ TEST(BlockQrPartition, SameFactorisationBitForBitAtEveryThreadCount) {
     std::vector<Eigen::MatrixXd> covs;
     reference.MarginalCovariances(&covs);
     double z2_one_thread = 0.0;
+    Eigen::VectorXd normal_one_thread;
     for (int threads : {1, 2, 3}) {
       SCOPED_TRACE("threads " + std::to_string(threads) +
                    (d != nullptr ? ", damped" : ""));
@@ -484,6 +500,15 @@ TEST(BlockQrPartition, SameFactorisationBitForBitAtEveryThreadCount) {
                   1e-14 * reference.SquaredZ());
       const Eigen::VectorXd s = qr.Step();
       for (int i = 0; i < s.size(); ++i) EXPECT_EQ(s[i], step[i]) << i;
+      // (J^T J + D^2)^-1 J^T w, part by part: the same bits at every
+      // thread count, and (with w = r) minus the step to rounding.
+      const Eigen::VectorXd normal = qr.SolveNormalOfRows(ResidualsByGroup(qr));
+      if (threads == 1) normal_one_thread = normal;
+      for (int i = 0; i < normal.size(); ++i) {
+        EXPECT_EQ(normal[i], normal_one_thread[i]) << i;
+      }
+      EXPECT_LT((normal + step).cwiseAbs().maxCoeff(),
+                1e-9 * step.cwiseAbs().maxCoeff());
       std::vector<Eigen::MatrixXd> c;
       qr.MarginalCovariances(&c);
       ASSERT_EQ(c.size(), covs.size());

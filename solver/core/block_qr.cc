@@ -543,15 +543,16 @@ double BlockQr::SquaredZ() const {
   return sum;
 }
 
-void BlockQr::BackSubstitute(const Part& part, Eigen::VectorXd* dx) const {
+void BlockQr::Substitute(const Part& part, const Eigen::VectorXd& rhs,
+                         Eigen::VectorXd* dx) const {
   int max_size = 0;
   for (int j = part.begin; j < part.end; ++j)
     max_size = std::max(max_size, sizes_[j]);
-  Eigen::VectorXd rhs(max_size);
+  Eigen::VectorXd work(max_size);
   for (int j = part.end - 1; j >= part.begin; --j) {
     const int sj = sizes_[j];
-    auto h = rhs.head(sj);
-    h = -z_.segment(offsets_[j], sj);
+    auto h = work.head(sj);
+    h = rhs.segment(offsets_[j], sj);
     for (int e = 1; e < RowEntries(j); ++e) {
       const int i = EntryAt(j, e).block;
       h.noalias() -= EntryMatrix(j, e) * dx->segment(offsets_[i], sizes_[i]);
@@ -564,9 +565,10 @@ void BlockQr::BackSubstitute(const Part& part, Eigen::VectorXd* dx) const {
 Eigen::VectorXd BlockQr::Step() const {
   CHECK(factorized_);
   Eigen::VectorXd dx = Eigen::VectorXd::Zero(dim());
-  BackSubstitute(parts_.back(), &dx);
+  const Eigen::VectorXd minus_z = -z_;
+  Substitute(parts_.back(), minus_z, &dx);
   ParallelFor(num_threads_, num_parts() - 1,
-              [&](int s) { BackSubstitute(parts_[s], &dx); });
+              [&](int s) { Substitute(parts_[s], minus_z, &dx); });
   return dx;
 }
 
@@ -618,41 +620,70 @@ void BlockQr::InputRows(int group, const Eigen::VectorXd& dx,
   }
 }
 
-Eigen::VectorXd BlockQr::TransposeTimes(
+Eigen::VectorXd BlockQr::SolveNormalOfRows(
     const std::vector<Eigen::VectorXd>& w_by_group) const {
+  CHECK(factorized_);
   Seal();
-  Eigen::VectorXd out = Eigen::VectorXd::Zero(dim());
-  for (int p = 0; p < num_parts(); ++p) {
+  const int parts = num_parts();
+  const Part& tail = parts_.back();
+  const int t0 = offsets_[tail.begin];
+  const int tail_dim = offsets_[tail.end] - t0;
+  // R^T y = J^T w, block by block ascending: y_j = R_jj^-T (b_j - sum_{k<j}
+  // R_kj^T y_k), each solved y_j scattered into the later blocks of its row
+  // of R. A part's J^T w and its scatter onto the tail go to its own list,
+  // summed over every rank's parts in order (SquaredZ's rule), so that the
+  // answer has the same bits at every thread and rank count.
+  Eigen::VectorXd y = Eigen::VectorXd::Zero(dim());
+  std::vector<double> segments(static_cast<size_t>(parts - 1) * tail_dim, 0.0);
+  std::vector<double> own(tail_dim, 0.0);
+  auto forward = [&](int p, double* to_tail) {
     const Part& part = parts_[p];
     for (int group = input_first_[p]; group < input_first_[p + 1]; ++group) {
       const Group& g = part.groups[group - input_first_[p]];
       const Eigen::VectorXd& w = w_by_group[group];
       if (w.size() == 0) continue;
+      CHECK_EQ(w.size(), g.rows);
       const int m = g.rows;
       const double* d = &part.data[g.data_at];
       int c = 0;
       for (int k = 0; k < g.num_blocks; ++k) {
         const int b = part.group_blocks[g.blocks_at + k];
+        double* out = b >= tail.begin ? to_tail + (offsets_[b] - t0)
+                                      : y.data() + offsets_[b];
         for (int e = 0; e < sizes_[b]; ++e, ++c) {
           double sum = 0.0;
           for (int i = 0; i < m; ++i)
             sum += d[static_cast<size_t>(c) * m + i] * w[i];
-          out[offsets_[b] + e] += sum;
+          out[e] += sum;
         }
       }
     }
+    if (p == parts - 1) return;  // the tail is solved once every part is in
+    for (int j = part.begin; j < part.end; ++j) {
+      auto yj = y.segment(offsets_[j], sizes_[j]);
+      EntryMatrix(j, 0).transpose().triangularView<Eigen::Lower>().solveInPlace(
+          yj);
+      for (int e = 1; e < RowEntries(j); ++e) {
+        const int i = EntryAt(j, e).block;
+        if (i >= tail.begin) {
+          Eigen::Map<Eigen::VectorXd>(to_tail + (offsets_[i] - t0), sizes_[i])
+              .noalias() -= EntryMatrix(j, e).transpose() * yj;
+        } else {
+          y.segment(offsets_[i], sizes_[i]).noalias() -=
+              EntryMatrix(j, e).transpose() * yj;
+        }
+      }
+    }
+  };
+  ParallelFor(num_threads_, parts - 1, [&](int p) {
+    forward(p, segments.data() + static_cast<size_t>(p) * tail_dim);
+  });
+  forward(parts - 1, own.data());
+  if (tail_dim > 0) {
+    SumOverParts(exchange_, tail_dim, segments, own, y.data() + t0);
   }
-  return out;
-}
-
-Eigen::VectorXd BlockQr::SolveNormal(const Eigen::VectorXd& b) const {
-  CHECK(factorized_);
-  // R^T y = b, j ascending: y_j = R_jj^-T (b_j - sum_{k<j} R_kj^T y_k),
-  // scattering each solved y_k into the later blocks of its row.
-  Eigen::VectorXd y = b;
-  for (int j = 0; j < num_blocks(); ++j) {
-    const int sj = sizes_[j];
-    auto yj = y.segment(offsets_[j], sj);
+  for (int j = tail.begin; j < tail.end; ++j) {
+    auto yj = y.segment(offsets_[j], sizes_[j]);
     EntryMatrix(j, 0).transpose().triangularView<Eigen::Lower>().solveInPlace(
         yj);
     for (int e = 1; e < RowEntries(j); ++e) {
@@ -661,18 +692,11 @@ Eigen::VectorXd BlockQr::SolveNormal(const Eigen::VectorXd& b) const {
           EntryMatrix(j, e).transpose() * yj;
     }
   }
-  // R x = y, j descending.
+  // R x = y: the tail, then the segments.
   Eigen::VectorXd x = Eigen::VectorXd::Zero(dim());
-  for (int j = num_blocks() - 1; j >= 0; --j) {
-    const int sj = sizes_[j];
-    Eigen::VectorXd h = y.segment(offsets_[j], sj);
-    for (int e = 1; e < RowEntries(j); ++e) {
-      const int i = EntryAt(j, e).block;
-      h.noalias() -= EntryMatrix(j, e) * x.segment(offsets_[i], sizes_[i]);
-    }
-    EntryMatrix(j, 0).triangularView<Eigen::Upper>().solveInPlace(h);
-    x.segment(offsets_[j], sj) = h;
-  }
+  Substitute(tail, y, &x);
+  ParallelFor(num_threads_, parts - 1,
+              [&](int s) { Substitute(parts_[s], y, &x); });
   return x;
 }
 

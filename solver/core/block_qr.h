@@ -138,11 +138,11 @@ class BlockQr {
   // (The buffers keep their capacity: no allocation per group.)
   void InputRows(int group, const Eigen::VectorXd& dx, std::vector<double>* r,
                  std::vector<double>* j_dx) const;
-  // J^T w for w given group by group (w[group] has its rows).
-  Eigen::VectorXd TransposeTimes(
+  // After Factorize: (R^T R)^-1 J^T w = (J^T J + D^2)^-1 J^T w, for w given
+  // input group by input group (w[group] has its rows; empty: zero). With
+  // an exchange, J^T w sums every rank's rows (collective).
+  Eigen::VectorXd SolveNormalOfRows(
       const std::vector<Eigen::VectorXd>& w_by_group) const;
-  // After Factorize: (R^T R)^-1 b, i.e. (J^T J + D^2)^-1 b.
-  Eigen::VectorXd SolveNormal(const Eigen::VectorXd& b) const;
 
   // The marginal covariance of every block: the diagonal blocks of
   // (R^T R)^-1, by the selected inverse on R's pattern, j descending, with
@@ -210,8 +210,10 @@ class BlockQr {
   // determined.
   bool Eliminate(Part* part, const double* damping, int* bad_block,
                  int* bad_component);
-  // Back substitution and the selected inverse over one part's blocks.
-  void BackSubstitute(const Part& part, Eigen::VectorXd* dx) const;
+  // R x = rhs over one part's blocks (x of the later blocks known), and the
+  // selected inverse over them.
+  void Substitute(const Part& part, const Eigen::VectorXd& rhs,
+                  Eigen::VectorXd* x) const;
   void SelectedInverse(Part* part, std::vector<Eigen::MatrixXd>* covs) const;
   Eigen::Map<const Eigen::MatrixXd> EntryMatrix(int j, int e) const;
   const Entry& EntryAt(int j, int e) const {

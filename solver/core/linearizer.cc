@@ -399,7 +399,8 @@ EvaluationFault Linearize(const LeastSquares& problem, const Ordering& ordering,
 
 bool CurvatureAlong(const LeastSquares& problem, const Ordering& ordering,
                     const BlockQr& qr, const Eigen::VectorXd& v, double* slope,
-                    double* gauss_newton, double* second) {
+                    double* gauss_newton, double* second,
+                    std::vector<Eigen::VectorXd>* r_vv) {
   constexpr double h = 0.1;
   const std::vector<double> saved = SaveValues(problem, ordering);
   ApplyStep(h * v, problem, ordering);
@@ -407,6 +408,7 @@ bool CurvatureAlong(const LeastSquares& problem, const Ordering& ordering,
   std::vector<Eigen::Vector3d> sums(parts, Eigen::Vector3d::Zero());
   std::vector<char> ok(parts, 1);
   std::vector<double> per_part(4 * parts, 0.0);
+  if (r_vv != nullptr) r_vv->assign(qr.num_input_groups(), Eigen::VectorXd());
   ParallelFor(qr.num_threads(), parts, [&](int p) {
     std::vector<double> r0, jv, r1;
     Eigen::Vector3d sum = Eigen::Vector3d::Zero();  // a local: no false sharing
@@ -427,8 +429,12 @@ bool CurvatureAlong(const LeastSquares& problem, const Ordering& ordering,
         ok[p] = 0;
         return;
       }
+      Eigen::VectorXd* w = r_vv != nullptr ? &(*r_vv)[g] : nullptr;
+      if (w != nullptr) w->resize(m);
       for (int e = 0; e < m; ++e) {
-        second_sum += r0[e] * (2.0 * (r1[e] - r0[e] - h * jv[e]) / (h * h));
+        const double vv = 2.0 * (r1[e] - r0[e] - h * jv[e]) / (h * h);
+        second_sum += r0[e] * vv;
+        if (w != nullptr) (*w)[e] = vv;
       }
       sum[2] += second_sum;
     }
@@ -445,6 +451,36 @@ bool CurvatureAlong(const LeastSquares& problem, const Ordering& ordering,
   *gauss_newton = total[1];
   *second = total[2];
   return total[3] == 0.0;
+}
+
+void CurvatureAlongPath(const Ordering& ordering, const BlockQr& qr,
+                        const Eigen::VectorXd& v, const Eigen::VectorXd& a,
+                        const std::vector<Eigen::VectorXd>& r_vv, double* slope,
+                        double* gauss_newton, double* second) {
+  const int parts = qr.num_parts();
+  std::vector<double> per_part(3 * parts, 0.0);
+  ParallelFor(qr.num_threads(), parts, [&](int p) {
+    std::vector<double> r, jv, ja;
+    double sum[3] = {0.0, 0.0, 0.0};  // a local: no false sharing
+    int first = 0, end = 0;
+    qr.InputGroupRange(p, &first, &end);
+    for (int g = first; g < end; ++g) {
+      qr.InputRows(g, v, &r, &jv);
+      qr.InputRows(g, a, &r, &ja);
+      const Eigen::VectorXd& w = r_vv[g];
+      for (size_t e = 0; e < r.size(); ++e) {
+        sum[0] += r[e] * jv[e];
+        sum[1] += jv[e] * jv[e];
+        sum[2] += r[e] * (ja[e] + (w.size() > 0 ? w[e] : 0.0));
+      }
+    }
+    for (int c = 0; c < 3; ++c) per_part[3 * p + c] = sum[c];
+  });
+  double total[3];
+  ordering.SumParts(3, per_part, total);
+  *slope = total[0];
+  *gauss_newton = total[1];
+  *second = total[2];
 }
 
 std::vector<double> SaveValues(const LeastSquares& problem,

@@ -121,10 +121,23 @@ EvaluationFault Linearize(const LeastSquares& problem, const Ordering& ordering,
 // so that v^T H v = |J v|^2 + r^T r_vv (H the cost's Hessian). Rows with a
 // robust loss (corrected) count in slope and gauss_newton only. False if a
 // residual cannot be evaluated at x + h v. The problem's values are
-// restored.
+// restored. r_vv (optional) receives r_vv group by group as qr holds the
+// rows (empty for the rows with a robust loss).
 bool CurvatureAlong(const LeastSquares& problem, const Ordering& ordering,
                     const BlockQr& qr, const Eigen::VectorXd& v, double* slope,
-                    double* gauss_newton, double* second);
+                    double* gauss_newton, double* second,
+                    std::vector<Eigen::VectorXd>* r_vv = nullptr);
+
+// Along the path x + t v + t^2 a / 2 (a step v and its geodesic
+// acceleration a) from the point qr was linearised at: *slope = r^T J v,
+// *gauss_newton = |J v|^2 and *second = r^T (r_vv + J a), with r_vv as
+// SecondDerivativeAlong gave it (an empty group's counts as zero), so that
+// the cost along the path is f + t slope + t^2 (gauss_newton + second) / 2
+// + O(t^3). No residual is evaluated.
+void CurvatureAlongPath(const Ordering& ordering, const BlockQr& qr,
+                        const Eigen::VectorXd& v, const Eigen::VectorXd& a,
+                        const std::vector<Eigen::VectorXd>& r_vv, double* slope,
+                        double* gauss_newton, double* second);
 
 // The values of the ordering's blocks, and putting them back.
 std::vector<double> SaveValues(const LeastSquares& problem,

@@ -22,6 +22,9 @@ constexpr double kMaxDamping = 1e16;
 constexpr double kMinDamping = 1e-12;
 // The most a step's true curvature may lengthen it.
 constexpr double kMaxStepScale = 4.0;
+// The largest 2 |D a| / |D dx| of a geodesic acceleration a that is used
+// (Transtrum and Sethna's 0.75).
+constexpr double kMaxAcceleration = 0.75;
 // Rounds of holding the state-dependent noise at the solution.
 constexpr int kMaxNoiseRounds = 20;
 
@@ -182,32 +185,64 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
     testing = false;
     // Finite on every rank (a step too long to square is no step either).
     const bool finite = std::isfinite(ordering.SquaredNorm(dx));
-    // The true curvature along the step, |J v|^2 + r^T r_vv (the residuals'
-    // own second derivative), and the step scaled to the minimum of that
-    // quadratic along it. Where the residuals at the solution are not small
-    // against their curvature (a speed |v| at walking pace, a calibration
-    // still far off) the Gauss-Newton model's curvature is off by a factor,
-    // and its steps converge only linearly. A damped step is only
-    // shortened: the damping bounds its length.
+    // The step taken is v, the (damped) Gauss-Newton step, corrected for
+    // the residuals' own curvature, r_vv = their second derivative along v
+    // (by differences), in one of two ways (docs/solver.md, "The step"):
     //
-    // An undamped step is taken instead in the plane of the Gauss-Newton
-    // step d1 and the previous accepted step d2, at the minimum of the true
-    // quadratic there (curvatures along d1, d2 and d1 + d2 give the 2 x 2
-    // Hessian): where the neglected second-order term makes Gauss-Newton
-    // zig-zag (a large-residual calibration), the previous step carries
-    // the direction it keeps missing, as in a conjugate-gradient method.
-    double alpha = 1.0;
-    double beta = 0.0;  // the previous step's share
+    // The geodesic path x + t v + t^2 a / 2, with v's acceleration
+    //   (J^T J + lambda D^2) a = -J^T r_vv
+    // from the same factorisation (Transtrum and Sethna), where it is small
+    // against the step: 2 t |D a| <= 0.75 |D v| at the t taken. Where a few
+    // states are strongly nonlinear (a ct heading near zero speed) it bends
+    // the step there and leaves the rest at its length.
+    //
+    // Else the straight line t v.
+    //
+    // Either way t is the minimum of the cost's quadratic along it, with
+    // the curvature |J v|^2 + r^T r_vv (straight) or |J v|^2 + r^T (r_vv +
+    // J a) (path): where the residuals are not small against their
+    // curvature (a calibration still far off) the Gauss-Newton model's is
+    // off by a factor, and its steps converge only linearly. A damped step
+    // is only shortened (t <= 1: the damping bounds its length), an undamped
+    // one lengthened at most 4 times. An undamped step is taken instead at
+    // the minimum of the quadratic over t and the previous accepted step p,
+    // x + (path or line at t) + s p, when that predicts more: where the
+    // neglected second-order term makes Gauss-Newton zig-zag (a
+    // large-residual calibration), p carries the direction it keeps
+    // missing, as in a conjugate-gradient method. The predicted decrease is
+    // that of the quadratic at the step taken.
+    double t = 1.0;
+    double s_prev = 0.0;  // the previous step's share
+    bool path = false;
+    Eigen::VectorXd accel;  // a
     if (finite) {
       double slope = 0.0, gn = 0.0, second = 0.0;
-      if (CurvatureAlong(p, ordering, *qr, dx, &slope, &gn, &second)) {
-        const double curvature = gn + second;
+      std::vector<Eigen::VectorXd> r_vv;
+      if (CurvatureAlong(p, ordering, *qr, dx, &slope, &gn, &second, &r_vv)) {
+        double curvature = gn + second;
+        double t_max = damped ? 1.0 : kMaxStepScale;
+        accel = -qr->SolveNormalOfRows(r_vv);
+        const Eigen::VectorXd d = d2.cwiseSqrt();
+        const double v2 = ordering.SquaredNorm(d.cwiseProduct(dx));
+        const double a2 = ordering.SquaredNorm(d.cwiseProduct(accel));
+        const double t_path =
+            std::min(t_max, kMaxAcceleration / (2.0 * std::sqrt(a2 / v2)));
+        if (std::isfinite(t_path) && t_path >= 1.0) {
+          double path_slope = 0.0, path_gn = 0.0, path_second = 0.0;
+          CurvatureAlongPath(ordering, *qr, dx, accel, r_vv, &path_slope,
+                             &path_gn, &path_second);
+          path = true;
+          t_max = t_path;
+          curvature = path_gn + path_second;
+        }
         if (curvature > 0.0 && slope < 0.0) {
-          alpha = std::min(-slope / curvature, damped ? 1.0 : kMaxStepScale);
-          predicted = -alpha * slope - 0.5 * alpha * alpha * curvature;
+          t = std::min(-slope / curvature, t_max);
+          predicted = -t * slope - 0.5 * t * t * curvature;
         }
         if (!damped && previous_step.size() == dx.size() &&
             std::isfinite(curvature)) {
+          // The cross term from the straight-line curvatures along v, p
+          // and v + p (the path's second-order term is v's alone).
           double s2 = 0.0, gn2 = 0.0, second2 = 0.0;
           double s12 = 0.0, gn12 = 0.0, second12 = 0.0;
           const Eigen::VectorXd both = dx + previous_step;
@@ -217,16 +252,17 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
             Eigen::Matrix2d c;
             c(0, 0) = curvature;
             c(1, 1) = gn2 + second2;
-            c(0, 1) = c(1, 0) = 0.5 * (gn12 + second12 - c(0, 0) - c(1, 1));
+            c(0, 1) = c(1, 0) =
+                0.5 * (gn12 + second12 - (gn + second) - c(1, 1));
             const Eigen::Vector2d g(slope, s2);
             const Eigen::LLT<Eigen::Matrix2d> llt(c);
             if (llt.info() == Eigen::Success) {
-              const Eigen::Vector2d ab = -llt.solve(g);
-              const double plane = -0.5 * g.dot(ab);
-              if (ab.allFinite() && plane > predicted &&
-                  std::abs(ab[0]) <= kMaxStepScale) {
-                alpha = ab[0];
-                beta = ab[1];
+              const Eigen::Vector2d ts = -llt.solve(g);
+              const double plane = -0.5 * g.dot(ts);
+              if (ts.allFinite() && plane > predicted &&
+                  std::abs(ts[0]) <= t_max) {
+                t = ts[0];
+                s_prev = ts[1];
                 predicted = plane;
               }
             }
@@ -234,8 +270,12 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
         }
       }
     }
-    dx *= alpha;
-    if (beta != 0.0) dx += beta * previous_step;
+    if (path) {
+      dx = t * dx + (0.5 * t * t) * accel;
+    } else {
+      dx *= t;
+    }
+    if (s_prev != 0.0) dx += s_prev * previous_step;
     saved = SaveValues(p, ordering);
     double rho = -std::numeric_limits<double>::infinity();
     double trial = 0.0;
@@ -249,7 +289,8 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
     VLOG(1) << "iteration " << summary->iterations << ": cost " << cost
             << ", trial " << trial << ", predicted " << predicted
             << ", gain ratio " << rho << ", damping " << lambda
-            << ", step scale " << alpha << ", previous step " << beta;
+            << ", step scale " << t << ", previous step " << s_prev
+            << (path ? ", geodesic" : "");
     if (rho >= kMinGainRatio) {
       cost = trial;
       previous_step = dx;

@@ -26,16 +26,24 @@
 // Gauss-Newton step has failed, lambda is only divided by 10 instead (a
 // direction the data hardly determine makes them wild).
 //
-// Each step is scaled to the minimum, along it, of the true curvature
-// |J v|^2 + r^T r_vv (the residuals' own second derivative along v, by
-// differences; an undamped step at most 4 times): where the residuals are
-// large against their curvature the Gauss-Newton model's is off by a
-// factor, and unscaled steps converge only linearly. The predicted
-// decrease is then that of the scaled step on this curvature. An undamped
-// step is taken in the plane of the Gauss-Newton step and the previous
-// accepted step instead, at the true quadratic's minimum there, when that
-// predicts more (docs/solver.md): it stops the zig-zag of Gauss-Newton on
-// large residuals.
+// The step v is corrected for the residuals' own curvature r_vv (their
+// second derivative along v, by differences). Where its geodesic
+// acceleration (Transtrum and Sethna, 2012)
+//
+//   (J^T J + lambda D^2) a = -J^T r_vv   (the same factorisation)
+//
+// is small against it, 2 t |D a| <= 0.75 |D v|, the step follows the path
+// x + t v + t^2 a / 2, else the line x + t v. t is the minimum of the
+// cost's true quadratic along it (curvature |J v|^2 + r^T (r_vv + J a),
+// or |J v|^2 + r^T r_vv on the line; t <= 1 damped, <= 4 undamped), and the
+// predicted decrease that quadratic's: where a few states are strongly
+// nonlinear (a ct heading near zero speed) the path bends the step there
+// and the rest keeps its length; where the residuals are large against
+// their curvature the Gauss-Newton model's is off by a factor, and unscaled
+// steps converge only linearly. An undamped step is taken in the plane of
+// that step and the previous accepted one instead, at the true quadratic's
+// minimum there, when that predicts more (docs/solver.md): it stops the
+// zig-zag of Gauss-Newton on large residuals.
 //
 // Converged: at an undamped factorisation of the current linearisation, the
 // Newton decrement delta = |z| = sqrt(g^T H^-1 g), the gradient measured
