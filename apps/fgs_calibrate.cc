@@ -32,9 +32,11 @@ DEFINE_bool(allow_unconverged, false,
 DEFINE_int32(max_iterations, 200,
              "solver iterations at most per stage (1 to 10000)");
 DEFINE_bool(marginal_scales, false,
-            "experimental: estimate each scale by its marginal likelihood "
-            "(the joint maximum over states and scales is biased toward "
-            "larger scales; docs/solver.md)");
+            "estimate each scale by the states' marginal likelihood (log "
+            "det term and the rows' mean): unbiased where the motion model "
+            "fits the drive, which the default joint maximum is not (it "
+            "biases speed scales high); it overcorrects where the model "
+            "does not fit (docs/solver.md, \"Scales\")");
 DEFINE_string(solver, "fgs",
               "fgs (Levenberg-Marquardt on the square-root system; default) "
               "or ceres (Ceres's Levenberg-Marquardt, a reference)");

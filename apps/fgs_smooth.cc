@@ -37,9 +37,11 @@ DEFINE_string(initial_guess, "smoother",
               "filter, prior, or a CSV of states (an estimates or truth file "
               "with t and every state column, interpolated to the states)");
 DEFINE_bool(marginal_scales, false,
-            "experimental: estimate each scale by its marginal likelihood "
-            "(the joint maximum over states and scales is biased toward "
-            "larger scales; docs/solver.md)");
+            "estimate each scale by the states' marginal likelihood (log "
+            "det term and the rows' mean): unbiased where the motion model "
+            "fits the drive, which the default joint maximum is not (it "
+            "biases speed scales high); it overcorrects where the model "
+            "does not fit (docs/solver.md, \"Scales\")");
 DEFINE_string(solver, "fgs",
               "fgs (Levenberg-Marquardt on the square-root system; default) "
               "or ceres (Ceres's Levenberg-Marquardt, a reference)");

@@ -89,6 +89,12 @@ bool LeastSquares::Evaluate(int i, double* residuals,
   const ceres::CostFunction& cost = *residuals_[i].cost;
   if (!cost.Evaluate(values, residuals, jacobians)) return false;
   const int m = cost.num_residuals();
+  if (!mean_correction_.empty()) {
+    const auto c = mean_correction_.find(i);
+    if (c != mean_correction_.end()) {
+      for (int k = 0; k < m; ++k) residuals[k] += c->second[k];
+    }
+  }
   for (int k = 0; k < m; ++k) {
     if (!std::isfinite(residuals[k])) return false;
   }
@@ -101,6 +107,16 @@ bool LeastSquares::Evaluate(int i, double* residuals,
     }
   }
   return true;
+}
+
+void LeastSquares::SetMeanCorrection(int i, std::vector<double> correction) {
+  if (correction.empty()) {
+    mean_correction_.erase(i);
+  } else {
+    CHECK_EQ(static_cast<int>(correction.size()),
+             residuals_[i].cost->num_residuals());
+    mean_correction_[i] = std::move(correction);
+  }
 }
 
 bool LeastSquares::HoldNoiseAtCurrentPoint(int* failed) {

@@ -16,6 +16,7 @@
 #include <cstdint>
 #include <memory>
 #include <string>
+#include <unordered_map>
 #include <vector>
 
 #include "ceres/cost_function.h"
@@ -108,6 +109,13 @@ class LeastSquares {
   // a value that is not finite.
   bool Evaluate(int i, double* residuals, double** jacobians) const;
 
+  // Adds `correction` (the residual's size; empty: none) to residual i's
+  // values wherever it is evaluated: the posterior-mean correction of a
+  // scaled row under the scales' marginal likelihood (solver/
+  // scale_log_det.h). ClearMeanCorrections removes every one.
+  void SetMeanCorrection(int i, std::vector<double> correction);
+  void ClearMeanCorrections() { mean_correction_.clear(); }
+
   // Sets every state-dependent noise at the current values. False (naming
   // the residual in *failed) if one cannot be set there.
   bool HoldNoiseAtCurrentPoint(int* failed = nullptr);
@@ -128,6 +136,8 @@ class LeastSquares {
  private:
   std::vector<ParameterBlock> parameters_;
   std::vector<ResidualBlock> residuals_;
+  // Per residual, a value added to its residuals (SetMeanCorrection).
+  std::unordered_map<int, std::vector<double>> mean_correction_;
   std::vector<int> block_list_;
   std::vector<std::unique_ptr<ceres::LossFunction>> losses_;
 };

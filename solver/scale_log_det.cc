@@ -4,6 +4,7 @@
 #include <map>
 
 #include "Eigen/Cholesky"
+#include "Eigen/Eigenvalues"
 #include "ceres/cost_function.h"
 
 namespace fgs {
@@ -161,11 +162,48 @@ ScaleLeverage ComputeScaleLeverage(const LeastSquares& problem,
         P_xx - P_xt * tt.solve(P_xt.transpose());
     const double trace = (J * conditional * J.transpose()).trace();
     if (std::isfinite(trace) && trace > 0.0) out.leverage[s->second] += trace;
+    // The posterior-mean correction: E[r] - r(x) over the states' spread,
+    // by the sigma points x +- s_j (conditional = S S^T):
+    //   (1/2) sum_j (r(x + s_j) + r(x - s_j) - 2 r(x)).
+    {
+      const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(conditional);
+      if (eig.info() == Eigen::Success) {
+        const Eigen::MatrixXd S =
+            eig.eigenvectors() *
+            eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal();
+        std::vector<double> base(m), plus(m), minus(m), corr(m, 0.0);
+        bool ok = problem.Evaluate(i, base.data(), nullptr);
+        auto move = [&](const Eigen::VectorXd& dxv, double sign) {
+          for (size_t a = 0; a < states.size(); ++a) {
+            const ParameterBlock& b = problem.parameter(blocks[states[a]]);
+            for (int c = 0, f = 0; c < b.size; ++c) {
+              if (!b.IsFixed(c)) b.data[c] += sign * dxv[x_offset[a] + f++];
+            }
+          }
+        };
+        for (int j = 0; ok && j < dx; ++j) {
+          const Eigen::VectorXd col = S.col(j);
+          move(col, 1.0);
+          ok = problem.Evaluate(i, plus.data(), nullptr);
+          move(col, -2.0);
+          ok = ok && problem.Evaluate(i, minus.data(), nullptr);
+          move(col, 1.0);
+          for (int e = 0; ok && e < m; ++e) {
+            corr[e] += 0.5 * (plus[e] + minus[e] - 2.0 * base[e]);
+          }
+        }
+        if (ok) out.corrections.emplace_back(i, corr);
+      }
+    }
   }
   return out;
 }
 
 void SetScaleLogDets(const ScaleLeverage& leverage, LeastSquares* problem) {
+  problem->ClearMeanCorrections();
+  for (const auto& [i, c] : leverage.corrections) {
+    problem->SetMeanCorrection(i, c);
+  }
   for (size_t s = 0; s < leverage.scale_blocks.size(); ++s) {
     const int block = leverage.scale_blocks[s];
     bool found = false;
@@ -191,6 +229,7 @@ void SetScaleLogDets(const ScaleLeverage& leverage, LeastSquares* problem) {
 }
 
 void DeactivateScaleLogDets(LeastSquares* problem) {
+  problem->ClearMeanCorrections();
   for (int i = 0; i < problem->num_residual_blocks(); ++i) {
     ResidualBlock& res = problem->residual(i);
     if (res.kind == ResidualKind::kScaleLogDet) res.active = false;

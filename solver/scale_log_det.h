@@ -22,10 +22,28 @@
 //
 // (r r' = L_s / (1 + k), the term's gradient), and L_s is re-evaluated at
 // each solution until it settles (solve_stages.h).
+//
+// The Laplace form is exact only where h is linear in the states. A speed
+// |v| is not: its mean over the states' spread exceeds |v^| by about
+// sigma_perp^2 / (2 |v^|) (sigma_perp across the track), and the joint fit
+// of (1 + k) |v^| to the rows then leaves k high by that share. So each
+// scaled row's residual is also held, with L_s, at its mean over the
+// states' spread given the calibration, by the sigma points x +- s_j of
+// that covariance (S S^T = P_xx - P_xt P_tt^-1 P_tx on the row's states):
+//
+//   r~(x) = r(x) + (1/2) sum_j (r(x^ + s_j) + r(x^ - s_j) - 2 r(x^)),
+//
+// the correction taken at the solution x^ and added as a constant
+// (LeastSquares::SetMeanCorrection), until the next re-evaluation. Over 3
+// fleets of 100 cv logs (a wheel speed with a scale, ranges, gnss) the
+// wheel scale's error went from +3.8, +3.6, +1.9 std (joint maximum; +2.3
+// to +3.0 std with the log det alone on a like fleet) to +0.7, +0.6, -1.3
+// std (docs/solver.md).
 
 #ifndef FGS_SOLVER_SCALE_LOG_DET_H_
 #define FGS_SOLVER_SCALE_LOG_DET_H_
 
+#include <utility>
 #include <vector>
 
 #include "problems/least_squares.h"
@@ -34,20 +52,25 @@
 
 namespace fgs {
 
-// The estimated scale blocks among `blocks`, and their L_s at the solution
-// the factorisation (with MarginalCovariances done) was made at.
+// The estimated scale blocks among `blocks`, their L_s, and the scaled
+// rows' mean corrections, at the solution the factorisation (with
+// MarginalCovariances done) was made at.
 struct ScaleLeverage {
   std::vector<int> scale_blocks;  // problem block indices
   std::vector<double> leverage;   // L_s, same order
+  // Each scaled row's posterior-mean correction: residual index and value.
+  std::vector<std::pair<int, std::vector<double>>> corrections;
 };
 ScaleLeverage ComputeScaleLeverage(const LeastSquares& problem,
                                    const Ordering& ordering, const BlockQr& qr);
 
 // Adds the term of each scale (kScaleLogDet residuals, one per block), or
-// sets the leverage of those already added; activates them.
+// sets the leverage of those already added; activates them; and holds the
+// scaled rows at their mean corrections.
 void SetScaleLogDets(const ScaleLeverage& leverage, LeastSquares* problem);
 
-// Deactivates them (the fit report and the reported cost leave them out).
+// Deactivates them and drops the corrections (the fit report and the
+// reported cost leave them out).
 void DeactivateScaleLogDets(LeastSquares* problem);
 
 }  // namespace fgs

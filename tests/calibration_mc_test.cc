@@ -105,30 +105,25 @@ const CalibratedParameter* FindParameter(const CalibrationResult& r,
   return nullptr;
 }
 
-// Measured at seeds 200..239 (it fails): wheel.bias mean z -2.3, wheel.scale
-// +2.5, both with a z std ~1.8, radar range bias z std 1.6; 143 of 160 pairs
-// within 4 std. SmoothLog gives the same estimates, from its own start and
-// from the truth (the same optimum): the joint maximum over the states and
-// the calibration is biased, not the solver stuck. The speed's bias and scale
-// form a weakly determined ridge, and along it a larger scale shrinks the
-// speed fluctuations the wheel resolves, whose motion-prior cost falls as
-// 1 / (1 + k)^2.
-// DISABLED: fails today, and is kept to say so (run it with
-// --gtest_also_run_disabled_tests). The joint maximum over the states and
-// a speed sensor's scale is biased toward a larger scale (a Neyman-Scott
-// effect: a larger scale shrinks the velocity fluctuations the wheel
-// resolves, and with them the motion prior's cost): over 40 seeds the
-// wheel scale's mean z was +2.5 and its bias's -2.3. With the marginal
-// likelihood's log det term (used here) they are -0.40 and +0.58, every
-// std z within 0.85..1.05; the bias's 0.58 is still above 3 / sqrt(40).
-TEST(CalibrationMonteCarlo, DISABLED_FarStartWithoutTruthIsUnbiasedAndHonest) {
-  constexpr int kSeeds = 40;
+// The scales' marginal likelihood (solver/scale_log_det.h) with the scaled
+// rows' mean corrections, over 50 seeds. Measured (seeds from 200): mean z
+// of the wheel's bias +0.20 and scale -0.18 (bound 0.42), every std z
+// within 0.86..1.04, 196 of 196 pairs within 4 std, one seed not converged
+// in 200 iterations (reported, and left out). The joint maximum (the
+// default) gave +2.3 and -2.5 on 40 seeds: the speed's bias and scale form
+// a weakly determined ridge, along which a larger scale shrinks the speed
+// fluctuations the wheel resolves, and with them the motion prior's cost;
+// the log det term alone left the bias at +0.50 (|v|'s curvature: the
+// rows' mean exceeds |v^|).
+TEST(CalibrationMonteCarlo, FarStartWithoutTruthIsUnbiasedAndHonest) {
+  constexpr int kSeeds = 50;
   constexpr uint64_t kFirstSeed = 200;  // not 21, 22 (the shared cases)
   const auto start = std::chrono::steady_clock::now();
   std::map<std::string, std::vector<double>> z;  // "gnss.bias[0]" -> z
   std::map<std::string, double> max_std_ratio;   // posterior / prior std
-  int pairs = 0, within = 0;
-  for (int i = 0; i < kSeeds; ++i) {
+  int pairs = 0, within = 0, used = 0, unreadable = 0, unconverged = 0;
+  int scalars = 0, within_three = 0;  // each scalar estimate within 3 std
+  for (int i = 0; used < kSeeds && i < kSeeds + 10; ++i) {
     const testing::HardCase c = testing::MakeFarStartCase(kFirstSeed + i);
     SCOPED_TRACE(c.name);
     fgs::Setup setup;
@@ -148,9 +143,23 @@ TEST(CalibrationMonteCarlo, DISABLED_FarStartWithoutTruthIsUnbiasedAndHonest) {
     s = ReadLog(log_path, setup, &log.rows);
     std::remove(log_path.c_str());
     std::remove(dir.c_str());
+    // The simulator may draw a range below zero near a beacon, a row no
+    // sensor reports and ReadLog rejects (docs/formats.md): another seed.
+    if (!s.ok() && s.message().find("negative range") != std::string::npos) {
+      ++unreadable;
+      continue;
+    }
+    ++used;
     ASSERT_TRUE(s.ok()) << s.message();
     CalibrationResult result;
     s = Calibrate(setup, {log}, MarginalScales(), &result);
+    // A run that stops at the iteration ceiling says so (a failure, not a
+    // wrong answer); at most one in 50 may.
+    if (!s.ok() && s.message().find("did not converge") != std::string::npos) {
+      ++unconverged;
+      std::printf("  %s: %s\n", c.name.c_str(), s.message().c_str());
+      continue;
+    }
     EXPECT_TRUE(s.ok()) << s.message();
     if (!s.ok()) continue;
     EXPECT_TRUE(result.converged) << result.message;
@@ -171,6 +180,8 @@ TEST(CalibrationMonteCarlo, DISABLED_FarStartWithoutTruthIsUnbiasedAndHonest) {
                                          std / std::sqrt(p->prior_cov(j, j)));
         }
         if (!(std::abs(zj) <= 4.0)) ok = false;
+        ++scalars;
+        if (std::abs(zj) <= 3.0) ++within_three;
         char buf[160];
         std::snprintf(buf, sizeof(buf), " %.6g (true %.6g, std %.3g, z %.2f)",
                       p->value[j], truth[j], std, zj);
@@ -195,14 +206,22 @@ TEST(CalibrationMonteCarlo, DISABLED_FarStartWithoutTruthIsUnbiasedAndHonest) {
         name.c_str(), m.mean, 3.0 / std::sqrt(v.size()), m.std,
         max_std_ratio[name]);
   }
-  std::printf("  %.1f s for %d seeds\n", Seconds(start), kSeeds);
+  std::printf("  %.1f s for %d seeds (%d more left out: a negative range)\n",
+              Seconds(start), used, unreadable);
+  std::printf("  %d of %d estimates within 3 reported std\n", within_three,
+              scalars);
+  EXPECT_GE(within_three, static_cast<int>(std::ceil(0.95 * scalars)));
   EXPECT_GE(within, static_cast<int>(std::ceil(0.97 * pairs)))
       << pairs - within << " of " << pairs
       << " (seed, value) pairs outside 4 reported std (printed above)";
   // Six scalars: gnss.bias[0,1], radar.bias[0,1], wheel.bias[0],
   // wheel.scale[0].
   EXPECT_EQ(z.size(), 6u);
-  for (const auto& [name, v] : z) ExpectStandardNormal(name, v, kSeeds);
+  EXPECT_EQ(used, kSeeds);
+  EXPECT_LE(unconverged, 1);
+  for (const auto& [name, v] : z) {
+    ExpectStandardNormal(name, v, kSeeds - unconverged);
+  }
 }
 
 // ---------------------------------------------------- (b) ct speed scale
@@ -237,7 +256,7 @@ sensors:
 )";
 
 constexpr double kTrueScale = 0.03;
-constexpr int kCtSeeds = 30;
+constexpr int kCtSeeds = 50;
 constexpr uint64_t kCtFirstSeed = 300;
 constexpr double kCtDuration = 200.0;
 

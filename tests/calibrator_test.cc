@@ -349,20 +349,46 @@ TEST(Calibrator, FleetOfHundredLogsIsRightAndItsStdShrinksAsOneOverSqrtLogs) {
   EXPECT_EQ(components, 5);
 }
 
-// Disabled: the joint maximum's speed scale is biased high by about 0.3 of
-// its std per log (solver/calibrator.h, the scales; issue 9), which a fleet
-// makes visible: on three blocks of 100 seeds the wheel scale came out
-// +0.00068, +0.00062 and +0.00033 off (3.8, 3.6 and 1.9 std). The others,
-// offsets and the range scale, are within 1.3 std on the same fleets.
-TEST(Calibrator, DISABLED_FleetSpeedScaleIsWithinThreeStd) {
+// The joint maximum's speed scale is biased high by about 0.3 of its std per
+// log (a Neyman-Scott effect, and |v|'s curvature; solver/scale_log_det.h),
+// which a fleet makes plain: on these three blocks of 100 seeds the wheel
+// scale came out +0.00068, +0.00062 and +0.00033 off (3.8, 3.6 and 1.9
+// std). The scales' marginal likelihood (--marginal_scales) with the rows'
+// mean corrections puts every estimate within 3 std of the truth on each
+// block, and the wheel scale's z over the three blocks averages within
+// 3 / sqrt(3) of zero (measured: +0.73, +0.64, -1.29; with the log det
+// term alone +2.60, +2.44, +0.61, whose mean 1.88 fails).
+TEST(Calibrator, FleetSpeedScaleIsWithinThreeStdByTheMarginalLikelihood) {
+  const fgs::Setup setup = Parse(kBeacons);
+  const fgs::Setup truth_setup = WithTrueValues(setup, kBeaconTruth);
+  CalibratorOptions options = Quiet();
+  options.num_threads = 2;
+  options.scale_log_det = true;
+  double wheel_z_sum = 0.0;
   for (int first : {5000, 7000, 9000}) {
-    std::map<int, CalibrationResult> results = CalibrateFleet(first);
-    const CalibratedParameter& p = Find(results[100], "sensor 'wheel' scale");
-    const double truth = kBeaconTruth.at("wheel:scale")[0];
-    EXPECT_LE(std::abs(p.value[0] - truth), 3.0 * std::sqrt(p.cov(0, 0)))
-        << "seeds from " << first << ": " << p.value[0] << " +- "
-        << std::sqrt(p.cov(0, 0));
+    std::vector<CalibrationLog> fleet;
+    for (int i = 0; i < 100; ++i) {
+      fleet.push_back(SimulatedLog(truth_setup, 40.0, first + i));
+    }
+    CalibrationResult result;
+    const Status s = Calibrate(setup, fleet, options, &result);
+    ASSERT_TRUE(s.ok()) << s.message();
+    EXPECT_TRUE(result.converged);
+    for (const CalibratedParameter& p : result.parameters) {
+      for (int i = 0; i < p.value.size(); ++i) {
+        const double truth = TrueValue(kBeaconTruth, p, i);
+        EXPECT_LE(std::abs(p.value[i] - truth), 3.0 * std::sqrt(p.cov(i, i)))
+            << "seeds from " << first << ": " << p.name << "[" << i
+            << "] = " << p.value[i] << " +- " << std::sqrt(p.cov(i, i))
+            << ", truth " << truth;
+        if (p.name == "sensor 'wheel' scale") {
+          wheel_z_sum += (p.value[i] - truth) / std::sqrt(p.cov(i, i));
+        }
+      }
+    }
   }
+  EXPECT_LE(std::abs(wheel_z_sum / 3.0), 3.0 / std::sqrt(3.0))
+      << "the wheel scale's mean z over three fleets";
 }
 
 // A linear problem (cv, gnss): one receiver without offset, one with. For
