@@ -129,7 +129,7 @@ int main(int argc, char** argv) {
 
   std::vector<fgs::CalibrationLog> logs;
   if (s = fgs::LoadFleetShare(setup, log_paths, truth_paths, exchange, &logs,
-                              &options.share);
+                              &options.share, options.num_threads);
       !s.ok())
     return Fail(s);
   fgs::CalibrationResult result;

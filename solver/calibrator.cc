@@ -11,6 +11,7 @@
 #include "problems/output_file.h"
 #include "solver/calibration_problem.h"
 #include "solver/core/linearizer.h"
+#include "solver/core/parallel_for.h"
 #include "solver/noise_estimate.h"
 #include "solver/solve_stages.h"
 
@@ -259,7 +260,7 @@ std::string Unobservable(const SharedBlock& b, const ParameterSpec& p,
 Status LoadCalibrationLogs(const Setup& setup,
                            const std::vector<std::string>& log_paths,
                            const std::vector<std::string>& truth_paths,
-                           std::vector<CalibrationLog>* logs) {
+                           std::vector<CalibrationLog>* logs, int num_threads) {
   logs->clear();
   if (log_paths.empty())
     return Status::Error("no logs given (--logs a.csv,b.csv,...)");
@@ -269,8 +270,13 @@ Status LoadCalibrationLogs(const Setup& setup,
         " file(s) but --logs names " + std::to_string(log_paths.size()) +
         ": give one truth per log, in the same order");
   }
-  for (size_t i = 0; i < log_paths.size(); ++i) {
-    CalibrationLog log;
+  // Each log (and its truth) on its own, the logs on the threads; the first
+  // fault in the lists' order is the one reported, as in one pass.
+  const int n = static_cast<int>(log_paths.size());
+  std::vector<CalibrationLog> loaded(n);
+  std::vector<Status> status(n);
+  auto load = [&](int i) -> Status {
+    CalibrationLog& log = loaded[i];
     log.path = log_paths[i];
     FGS_RETURN_IF_ERROR(ReadLog(log.path, setup, &log.rows));
     if (log.rows.empty())
@@ -296,8 +302,11 @@ Status LoadCalibrationLogs(const Setup& setup,
     }
     VLOG(1) << "loaded " << log.path << ": " << log.rows.size() << " rows"
             << truth_note;
-    logs->push_back(std::move(log));
-  }
+    return Status::Ok();
+  };
+  ParallelFor(num_threads, n, [&](int i) { status[i] = load(i); });
+  for (int i = 0; i < n; ++i) FGS_RETURN_IF_ERROR(status[i]);
+  *logs = std::move(loaded);
   return Status::Ok();
 }
 

@@ -77,11 +77,13 @@ struct CalibrationLog {
 Status CheckCalibrationTargets(const Setup& setup);
 
 // Reads the logs and truths (one truth per log, in the same order, or none)
-// and checks each truth against its log.
+// and checks each truth against its log; the logs on up to num_threads
+// threads, the first fault in the lists' order reported.
 Status LoadCalibrationLogs(const Setup& setup,
                            const std::vector<std::string>& log_paths,
                            const std::vector<std::string>& truth_paths,
-                           std::vector<CalibrationLog>* logs);
+                           std::vector<CalibrationLog>* logs,
+                           int num_threads = 1);
 
 // This process's share of a fleet calibrated by several processes (MPI
 // ranks; core/exchange.h): the logs given to Calibrate are the fleet's logs

@@ -66,12 +66,14 @@ Status LoadFleetShare(const Setup& setup,
                       const std::vector<std::string>& log_paths,
                       const std::vector<std::string>& truth_paths,
                       const Exchange* exchange,
-                      std::vector<CalibrationLog>* logs, FleetShare* share) {
+                      std::vector<CalibrationLog>* logs, FleetShare* share,
+                      int num_threads) {
   *share = FleetShare();
   share->exchange = exchange;
   share->num_logs = static_cast<int>(log_paths.size());
   if (exchange == nullptr || exchange->size() == 1) {
-    return LoadCalibrationLogs(setup, log_paths, truth_paths, logs);
+    return LoadCalibrationLogs(setup, log_paths, truth_paths, logs,
+                               num_threads);
   }
   const int ranks = exchange->size();
   const int n = static_cast<int>(log_paths.size());
@@ -88,12 +90,14 @@ Status LoadFleetShare(const Setup& setup,
   std::vector<std::string> own_truths;
   if (!truth_paths.empty()) {
     if (truth_paths.size() != log_paths.size()) {
-      return LoadCalibrationLogs(setup, log_paths, truth_paths, logs);
+      return LoadCalibrationLogs(setup, log_paths, truth_paths, logs,
+                                 num_threads);
     }
     own_truths.assign(truth_paths.begin() + begin, truth_paths.begin() + end);
   }
-  return AgreeOnStatus(exchange,
-                       LoadCalibrationLogs(setup, own_logs, own_truths, logs));
+  return AgreeOnStatus(
+      exchange,
+      LoadCalibrationLogs(setup, own_logs, own_truths, logs, num_threads));
 }
 
 }  // namespace fgs

@@ -38,7 +38,8 @@ Status LoadFleetShare(const Setup& setup,
                       const std::vector<std::string>& log_paths,
                       const std::vector<std::string>& truth_paths,
                       const Exchange* exchange,
-                      std::vector<CalibrationLog>* logs, FleetShare* share);
+                      std::vector<CalibrationLog>* logs, FleetShare* share,
+                      int num_threads = 1);
 
 }  // namespace fgs
 

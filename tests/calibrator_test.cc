@@ -982,3 +982,40 @@ TEST(FgsCalibrate, SetupWithNothingToCalibrateIsAnError) {
 
 }  // namespace
 }  // namespace fgs
+
+namespace fgs {
+namespace {
+
+// The logs are read on the threads, and the fault reported is the first in
+// the list's order, whichever thread finds one first: here a log with a bad
+// value before a missing one, behind good logs.
+TEST(Calibrator, LogsReadOnThreadsReportTheFirstFaultInListOrder) {
+  const fgs::Setup setup = Parse(kBeacons);
+  const std::string dir = MakeTempDir();
+  const std::string good = "t,sensor,y1,y2\n0.5,gnss,1,2\n1.5,gnss,5,4\n";
+  std::vector<std::string> paths;
+  for (int i = 0; i < 6; ++i) {
+    paths.push_back(dir + "/log" + std::to_string(i) + ".csv");
+    WriteText(paths.back(), good);
+  }
+  WriteText(paths[3], "t,sensor,y1,y2\n0.5,gnss,1,2\n1.5,gnss,x,4\n");
+  paths[4] = dir + "/missing.csv";
+  for (int threads : {1, 2, 4}) {
+    std::vector<CalibrationLog> logs;
+    const Status s = LoadCalibrationLogs(setup, paths, {}, &logs, threads);
+    ASSERT_FALSE(s.ok()) << threads;
+    EXPECT_EQ(s.message().rfind(paths[3] + ":3:", 0), 0u)
+        << threads << ": " << s.message();
+  }
+  paths.erase(paths.begin() + 3, paths.begin() + 5);
+  std::vector<CalibrationLog> logs;
+  ASSERT_TRUE(LoadCalibrationLogs(setup, paths, {}, &logs, 2).ok());
+  ASSERT_EQ(logs.size(), 4u);
+  for (size_t i = 0; i < logs.size(); ++i) {
+    EXPECT_EQ(logs[i].path, paths[i]);
+    EXPECT_EQ(logs[i].rows.size(), 2u);
+  }
+}
+
+}  // namespace
+}  // namespace fgs
