@@ -400,18 +400,18 @@ EvaluationFault Linearize(const LeastSquares& problem, const Ordering& ordering,
 bool CurvatureAlong(const LeastSquares& problem, const Ordering& ordering,
                     const BlockQr& qr, const Eigen::VectorXd& v, double* slope,
                     double* gauss_newton, double* second,
-                    std::vector<Eigen::VectorXd>* r_vv) {
+                    std::vector<Eigen::VectorXd>* r_vv, double* r_vv_norm2) {
   constexpr double h = 0.1;
   const std::vector<double> saved = SaveValues(problem, ordering);
   ApplyStep(h * v, problem, ordering);
   const int parts = qr.num_parts();
-  std::vector<Eigen::Vector3d> sums(parts, Eigen::Vector3d::Zero());
+  std::vector<Eigen::Vector4d> sums(parts, Eigen::Vector4d::Zero());
   std::vector<char> ok(parts, 1);
-  std::vector<double> per_part(4 * parts, 0.0);
+  std::vector<double> per_part(5 * parts, 0.0);
   if (r_vv != nullptr) r_vv->assign(qr.num_input_groups(), Eigen::VectorXd());
   ParallelFor(qr.num_threads(), parts, [&](int p) {
     std::vector<double> r0, jv, r1;
-    Eigen::Vector3d sum = Eigen::Vector3d::Zero();  // a local: no false sharing
+    Eigen::Vector4d sum = Eigen::Vector4d::Zero();  // a local: no false sharing
     int first = 0, end = 0;
     qr.InputGroupRange(p, &first, &end);
     for (int g = first; g < end; ++g) {
@@ -434,6 +434,7 @@ bool CurvatureAlong(const LeastSquares& problem, const Ordering& ordering,
       for (int e = 0; e < m; ++e) {
         const double vv = 2.0 * (r1[e] - r0[e] - h * jv[e]) / (h * h);
         second_sum += r0[e] * vv;
+        sum[3] += vv * vv;
         if (w != nullptr) (*w)[e] = vv;
       }
       sum[2] += second_sum;
@@ -442,15 +443,16 @@ bool CurvatureAlong(const LeastSquares& problem, const Ordering& ordering,
   });
   RestoreValues(saved, problem, ordering);
   for (int p = 0; p < parts; ++p) {
-    for (int c = 0; c < 3; ++c) per_part[4 * p + c] = sums[p][c];
-    per_part[4 * p + 3] = ok[p] ? 0.0 : 1.0;
+    for (int c = 0; c < 4; ++c) per_part[5 * p + c] = sums[p][c];
+    per_part[5 * p + 4] = ok[p] ? 0.0 : 1.0;
   }
-  double total[4];
-  ordering.SumParts(4, per_part, total);
+  double total[5];
+  ordering.SumParts(5, per_part, total);
   *slope = total[0];
   *gauss_newton = total[1];
   *second = total[2];
-  return total[3] == 0.0;
+  if (r_vv_norm2 != nullptr) *r_vv_norm2 = total[3];
+  return total[4] == 0.0;
 }
 
 void CurvatureAlongPath(const Ordering& ordering, const BlockQr& qr,

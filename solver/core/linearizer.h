@@ -122,11 +122,12 @@ EvaluationFault Linearize(const LeastSquares& problem, const Ordering& ordering,
 // robust loss (corrected) count in slope and gauss_newton only. False if a
 // residual cannot be evaluated at x + h v. The problem's values are
 // restored. r_vv (optional) receives r_vv group by group as qr holds the
-// rows (empty for the rows with a robust loss).
+// rows (empty for the rows with a robust loss), and r_vv_norm2 |r_vv|^2.
 bool CurvatureAlong(const LeastSquares& problem, const Ordering& ordering,
                     const BlockQr& qr, const Eigen::VectorXd& v, double* slope,
                     double* gauss_newton, double* second,
-                    std::vector<Eigen::VectorXd>* r_vv = nullptr);
+                    std::vector<Eigen::VectorXd>* r_vv = nullptr,
+                    double* r_vv_norm2 = nullptr);
 
 // Along the path x + t v + t^2 a / 2 (a step v and its geodesic
 // acceleration a) from the point qr was linearised at: *slope = r^T J v,

@@ -25,6 +25,8 @@ constexpr double kMaxStepScale = 4.0;
 // The largest 2 |D a| / |D dx| of a geodesic acceleration a that is used
 // (Transtrum and Sethna's 0.75).
 constexpr double kMaxAcceleration = 0.75;
+// |r_vv| / |J v| below which the step is taken as straight.
+constexpr double kStraight = 1e-3;
 // Rounds of holding the state-dependent noise at the solution.
 constexpr int kMaxNoiseRounds = 20;
 
@@ -216,17 +218,23 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
     bool path = false;
     Eigen::VectorXd accel;  // a
     if (finite) {
-      double slope = 0.0, gn = 0.0, second = 0.0;
+      double slope = 0.0, gn = 0.0, second = 0.0, rvv2 = 0.0;
       std::vector<Eigen::VectorXd> r_vv;
-      if (CurvatureAlong(p, ordering, *qr, dx, &slope, &gn, &second, &r_vv)) {
+      if (CurvatureAlong(p, ordering, *qr, dx, &slope, &gn, &second, &r_vv,
+                         &rvv2)) {
         double curvature = gn + second;
         double t_max = damped ? 1.0 : kMaxStepScale;
-        accel = -qr->SolveNormalOfRows(r_vv);
-        const Eigen::VectorXd d = d2.cwiseSqrt();
-        const double v2 = ordering.SquaredNorm(d.cwiseProduct(dx));
-        const double a2 = ordering.SquaredNorm(d.cwiseProduct(accel));
-        const double t_path =
-            std::min(t_max, kMaxAcceleration / (2.0 * std::sqrt(a2 / v2)));
+        // Where the residuals hardly bend along v (|r_vv| below 1e-3 of
+        // |J v|) the path is the line: no acceleration is solved for.
+        double t_path = 0.0;
+        if (rvv2 > kStraight * kStraight * gn) {
+          accel = -qr->SolveNormalOfRows(r_vv);
+          const Eigen::VectorXd d = d2.cwiseSqrt();
+          const double v2 = ordering.SquaredNorm(d.cwiseProduct(dx));
+          const double a2 = ordering.SquaredNorm(d.cwiseProduct(accel));
+          t_path =
+              std::min(t_max, kMaxAcceleration / (2.0 * std::sqrt(a2 / v2)));
+        }
         if (std::isfinite(t_path) && t_path >= 1.0) {
           double path_slope = 0.0, path_gn = 0.0, path_second = 0.0;
           CurvatureAlongPath(ordering, *qr, dx, accel, r_vv, &path_slope,
