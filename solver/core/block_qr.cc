@@ -636,6 +636,23 @@ Eigen::VectorXd BlockQr::SolveNormalOfRows(
   Eigen::VectorXd y = Eigen::VectorXd::Zero(dim());
   std::vector<double> segments(static_cast<size_t>(parts - 1) * tail_dim, 0.0);
   std::vector<double> own(tail_dim, 0.0);
+  // The forward solve over blocks [begin, end); a segment's scatter onto the
+  // tail goes to its list to_tail, the tail's own into y.
+  auto solve_rows = [&](int begin, int end, double* to_tail) {
+    for (int j = begin; j < end; ++j) {
+      auto yj = y.segment(offsets_[j], sizes_[j]);
+      EntryMatrix(j, 0).transpose().triangularView<Eigen::Lower>().solveInPlace(
+          yj);
+      for (int e = 1; e < RowEntries(j); ++e) {
+        const int i = EntryAt(j, e).block;
+        double* target = to_tail != nullptr && i >= tail.begin
+                             ? to_tail + (offsets_[i] - t0)
+                             : y.data() + offsets_[i];
+        Eigen::Map<Eigen::VectorXd>(target, sizes_[i]).noalias() -=
+            EntryMatrix(j, e).transpose() * yj;
+      }
+    }
+  };
   auto forward = [&](int p, double* to_tail) {
     const Part& part = parts_[p];
     for (int group = input_first_[p]; group < input_first_[p + 1]; ++group) {
@@ -658,22 +675,8 @@ Eigen::VectorXd BlockQr::SolveNormalOfRows(
         }
       }
     }
-    if (p == parts - 1) return;  // the tail is solved once every part is in
-    for (int j = part.begin; j < part.end; ++j) {
-      auto yj = y.segment(offsets_[j], sizes_[j]);
-      EntryMatrix(j, 0).transpose().triangularView<Eigen::Lower>().solveInPlace(
-          yj);
-      for (int e = 1; e < RowEntries(j); ++e) {
-        const int i = EntryAt(j, e).block;
-        if (i >= tail.begin) {
-          Eigen::Map<Eigen::VectorXd>(to_tail + (offsets_[i] - t0), sizes_[i])
-              .noalias() -= EntryMatrix(j, e).transpose() * yj;
-        } else {
-          y.segment(offsets_[i], sizes_[i]).noalias() -=
-              EntryMatrix(j, e).transpose() * yj;
-        }
-      }
-    }
+    // The tail is solved once every part's share is in.
+    if (p < parts - 1) solve_rows(part.begin, part.end, to_tail);
   };
   ParallelFor(num_threads_, parts - 1, [&](int p) {
     forward(p, segments.data() + static_cast<size_t>(p) * tail_dim);
@@ -682,16 +685,7 @@ Eigen::VectorXd BlockQr::SolveNormalOfRows(
   if (tail_dim > 0) {
     SumOverParts(exchange_, tail_dim, segments, own, y.data() + t0);
   }
-  for (int j = tail.begin; j < tail.end; ++j) {
-    auto yj = y.segment(offsets_[j], sizes_[j]);
-    EntryMatrix(j, 0).transpose().triangularView<Eigen::Lower>().solveInPlace(
-        yj);
-    for (int e = 1; e < RowEntries(j); ++e) {
-      const int i = EntryAt(j, e).block;
-      y.segment(offsets_[i], sizes_[i]).noalias() -=
-          EntryMatrix(j, e).transpose() * yj;
-    }
-  }
+  solve_rows(tail.begin, tail.end, nullptr);
   // R x = y: the tail, then the segments.
   Eigen::VectorXd x = Eigen::VectorXd::Zero(dim());
   Substitute(tail, y, &x);
