@@ -1,5 +1,6 @@
 #include "solver/scale_log_det.h"
 
+#include <algorithm>
 #include <cmath>
 #include <map>
 
@@ -173,21 +174,31 @@ ScaleLeverage ComputeScaleLeverage(const LeastSquares& problem,
             eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal();
         std::vector<double> base(m), plus(m), minus(m), corr(m, 0.0);
         bool ok = problem.Evaluate(i, base.data(), nullptr);
-        auto move = [&](const Eigen::VectorXd& dxv, double sign) {
+        // The row's state values, put back exactly after each point.
+        std::vector<double> held;
+        for (int k : states) {
+          const ParameterBlock& b = problem.parameter(blocks[k]);
+          held.insert(held.end(), b.data, b.data + b.size);
+        }
+        auto at = [&](const Eigen::VectorXd& dxv, double sign, double* r) {
+          size_t o = 0;
           for (size_t a = 0; a < states.size(); ++a) {
             const ParameterBlock& b = problem.parameter(blocks[states[a]]);
             for (int c = 0, f = 0; c < b.size; ++c) {
               if (!b.IsFixed(c)) b.data[c] += sign * dxv[x_offset[a] + f++];
             }
           }
+          const bool evaluated = problem.Evaluate(i, r, nullptr);
+          for (int k : states) {
+            const ParameterBlock& b = problem.parameter(blocks[k]);
+            std::copy(held.begin() + o, held.begin() + o + b.size, b.data);
+            o += b.size;
+          }
+          return evaluated;
         };
         for (int j = 0; ok && j < dx; ++j) {
           const Eigen::VectorXd col = S.col(j);
-          move(col, 1.0);
-          ok = problem.Evaluate(i, plus.data(), nullptr);
-          move(col, -2.0);
-          ok = ok && problem.Evaluate(i, minus.data(), nullptr);
-          move(col, 1.0);
+          ok = at(col, 1.0, plus.data()) && at(col, -1.0, minus.data());
           for (int e = 0; ok && e < m; ++e) {
             corr[e] += 0.5 * (plus[e] + minus[e] - 2.0 * base[e]);
           }

@@ -189,7 +189,8 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
     const bool finite = std::isfinite(ordering.SquaredNorm(dx));
     // The step taken is v, the (damped) Gauss-Newton step, corrected for
     // the residuals' own curvature, r_vv = their second derivative along v
-    // (by differences), in one of two ways (docs/solver.md, "The step"):
+    // (by differences), in one of two ways (docs/solver.md, "Geodesic
+    // acceleration"):
     //
     // The geodesic path x + t v + t^2 a / 2, with v's acceleration
     //   (J^T J + lambda D^2) a = -J^T r_vv
