@@ -31,10 +31,9 @@ void ShareOfLogs(const std::vector<std::string>& log_paths,
                  const Exchange* exchange, int* begin, int* end);
 
 // Reads this rank's logs and truths (LoadCalibrationLogs, on num_threads
-// threads) and fills
-// *share. Without an exchange, or on one rank, every log. Every rank gets
-// the same status: a bad row in any rank's log fails them all, naming its
-// file and line. Collective.
+// threads) and fills *share. Without an exchange, or on one rank, every
+// log. Every rank gets the same status: a bad row in any rank's log fails
+// them all, naming its file and line. Collective.
 Status LoadFleetShare(const Setup& setup,
                       const std::vector<std::string>& log_paths,
                       const std::vector<std::string>& truth_paths,
