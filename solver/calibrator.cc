@@ -328,11 +328,10 @@ Status Calibrate(const Setup& setup, const std::vector<CalibrationLog>& logs,
   FGS_RETURN_IF_ERROR(CheckCalibrationTargets(setup));
   if (logs.empty()) return Status::Error("no logs to calibrate from");
   const Exchange* exchange = options.share.exchange;
-  if (exchange != nullptr && exchange->size() > 1 &&
-      (options.use_ceres || options.scale_log_det)) {
+  if (exchange != nullptr && exchange->size() > 1 && options.use_ceres) {
     return Status::Error(
-        "calibration: --solver=ceres and --marginal_scales run in one "
-        "process only, not on several MPI ranks");
+        "calibration: --solver=ceres runs in one process only, not on "
+        "several MPI ranks");
   }
 
   // Every rank's rows.

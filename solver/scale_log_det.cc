@@ -91,122 +91,132 @@ ScaleLeverage ComputeScaleLeverage(const LeastSquares& problem,
   const Eigen::LDLT<Eigen::MatrixXd> tt(P_tt);
   if (tt.info() != Eigen::Success) return out;
 
+  // L_s summed part by part (a log each), then over every rank's parts in
+  // order (core/exchange.h): the same bits at every rank count.
+  const int num_scales = static_cast<int>(out.scale_blocks.size());
+  std::vector<double> per_part(
+      static_cast<size_t>(ordering.num_parts()) * num_scales, 0.0);
   std::vector<double> r;
-  for (int i = 0; i < problem.num_residual_blocks(); ++i) {
-    const ResidualBlock& res = problem.residual(i);
-    if (!res.active || res.kind != ResidualKind::kMeasurement) continue;
-    const auto s = scale_of_sensor.find(res.sensor);
-    if (s == scale_of_sensor.end()) continue;
-    const int m = res.cost->num_residuals();
-    const int nb = problem.num_blocks(i);
-    const int* blocks = problem.blocks(i);
-    // The Jacobian in the row's free state-like blocks.
-    std::vector<RowMajor> full(nb);
-    std::vector<double*> ptr(nb, nullptr);
-    std::vector<int> states;  // indices k into the row's blocks
-    for (int k = 0; k < nb; ++k) {
-      const ParameterBlock& b = problem.parameter(blocks[k]);
-      if (ordering.position(blocks[k]) < 0 || IsCalibration(b)) continue;
-      full[k].resize(m, b.size);
-      ptr[k] = full[k].data();
-      states.push_back(k);
-    }
-    if (states.empty()) continue;
-    r.resize(m);
-    if (!problem.Evaluate(i, r.data(), ptr.data())) continue;
-    std::vector<int> x_offset(1, 0), x_pos;
-    for (int k : states) {
-      const int p = ordering.position(blocks[k]);
-      x_pos.push_back(p);
-      x_offset.push_back(x_offset.back() + ordering.sizes()[p]);
-    }
-    const int dx = x_offset.back();
-    Eigen::MatrixXd J(m, dx);
-    for (size_t a = 0; a < states.size(); ++a) {
-      const ParameterBlock& b = problem.parameter(blocks[states[a]]);
-      for (int c = 0, f = 0; c < b.size; ++c) {
-        if (!b.IsFixed(c)) J.col(x_offset[a] + f++) = full[states[a]].col(c);
+  for (int part = 0; part < ordering.num_parts(); ++part) {
+    for (int i : ordering.part_residuals(part)) {
+      const ResidualBlock& res = problem.residual(i);
+      if (!res.active || res.kind != ResidualKind::kMeasurement) continue;
+      const auto s = scale_of_sensor.find(res.sensor);
+      if (s == scale_of_sensor.end()) continue;
+      const int m = res.cost->num_residuals();
+      const int nb = problem.num_blocks(i);
+      const int* blocks = problem.blocks(i);
+      // The Jacobian in the row's free state-like blocks.
+      std::vector<RowMajor> full(nb);
+      std::vector<double*> ptr(nb, nullptr);
+      std::vector<int> states;  // indices k into the row's blocks
+      for (int k = 0; k < nb; ++k) {
+        const ParameterBlock& b = problem.parameter(blocks[k]);
+        if (ordering.position(blocks[k]) < 0 || IsCalibration(b)) continue;
+        full[k].resize(m, b.size);
+        ptr[k] = full[k].data();
+        states.push_back(k);
       }
-    }
-    // P_xx and P_xt from the marginal blocks.
-    Eigen::MatrixXd P_xx = Eigen::MatrixXd::Zero(dx, dx);
-    Eigen::MatrixXd P_xt = Eigen::MatrixXd::Zero(dx, dt);
-    for (size_t a = 0; a < x_pos.size(); ++a) {
-      for (size_t b = 0; b < x_pos.size(); ++b) {
-        const int pa = std::min(x_pos[a], x_pos[b]);
-        const int pb = std::max(x_pos[a], x_pos[b]);
-        const double* block = qr.CovarianceBlock(pa, pb);
-        if (block == nullptr) continue;
-        const Eigen::Map<const Eigen::MatrixXd> mm(block, ordering.sizes()[pa],
-                                                   ordering.sizes()[pb]);
-        if (x_pos[a] <= x_pos[b]) {
-          P_xx.block(x_offset[a], x_offset[b], mm.rows(), mm.cols()) = mm;
-        } else {
-          P_xx.block(x_offset[a], x_offset[b], mm.cols(), mm.rows()) =
-              mm.transpose();
+      if (states.empty()) continue;
+      r.resize(m);
+      if (!problem.Evaluate(i, r.data(), ptr.data())) continue;
+      std::vector<int> x_offset(1, 0), x_pos;
+      for (int k : states) {
+        const int p = ordering.position(blocks[k]);
+        x_pos.push_back(p);
+        x_offset.push_back(x_offset.back() + ordering.sizes()[p]);
+      }
+      const int dx = x_offset.back();
+      Eigen::MatrixXd J(m, dx);
+      for (size_t a = 0; a < states.size(); ++a) {
+        const ParameterBlock& b = problem.parameter(blocks[states[a]]);
+        for (int c = 0, f = 0; c < b.size; ++c) {
+          if (!b.IsFixed(c)) J.col(x_offset[a] + f++) = full[states[a]].col(c);
         }
       }
-      for (size_t c = 0; c < calibration.size(); ++c) {
-        const int pa = x_pos[a], pc = calibration[c];
-        const double* block =
-            qr.CovarianceBlock(std::min(pa, pc), std::max(pa, pc));
-        if (block == nullptr) continue;
-        const Eigen::Map<const Eigen::MatrixXd> mm(
-            block, ordering.sizes()[std::min(pa, pc)],
-            ordering.sizes()[std::max(pa, pc)]);
-        P_xt.block(x_offset[a], t_offset[c], ordering.sizes()[pa],
-                   ordering.sizes()[pc]) =
-            pa < pc ? Eigen::MatrixXd(mm) : Eigen::MatrixXd(mm.transpose());
-      }
-    }
-    const Eigen::MatrixXd conditional =
-        P_xx - P_xt * tt.solve(P_xt.transpose());
-    const double trace = (J * conditional * J.transpose()).trace();
-    if (std::isfinite(trace) && trace > 0.0) out.leverage[s->second] += trace;
-    // The posterior-mean correction: E[r] - r(x) over the states' spread,
-    // by the sigma points x +- s_j (conditional = S S^T):
-    //   (1/2) sum_j (r(x + s_j) + r(x - s_j) - 2 r(x)).
-    {
-      const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(conditional);
-      if (eig.info() == Eigen::Success) {
-        const Eigen::MatrixXd S =
-            eig.eigenvectors() *
-            eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal();
-        std::vector<double> base(m), plus(m), minus(m), corr(m, 0.0);
-        bool ok = problem.Evaluate(i, base.data(), nullptr);
-        // The row's state values, put back exactly after each point.
-        std::vector<double> held;
-        for (int k : states) {
-          const ParameterBlock& b = problem.parameter(blocks[k]);
-          held.insert(held.end(), b.data, b.data + b.size);
-        }
-        auto at = [&](const Eigen::VectorXd& dxv, double sign, double* r) {
-          size_t o = 0;
-          for (size_t a = 0; a < states.size(); ++a) {
-            const ParameterBlock& b = problem.parameter(blocks[states[a]]);
-            for (int c = 0, f = 0; c < b.size; ++c) {
-              if (!b.IsFixed(c)) b.data[c] += sign * dxv[x_offset[a] + f++];
-            }
+      // P_xx and P_xt from the marginal blocks.
+      Eigen::MatrixXd P_xx = Eigen::MatrixXd::Zero(dx, dx);
+      Eigen::MatrixXd P_xt = Eigen::MatrixXd::Zero(dx, dt);
+      for (size_t a = 0; a < x_pos.size(); ++a) {
+        for (size_t b = 0; b < x_pos.size(); ++b) {
+          const int pa = std::min(x_pos[a], x_pos[b]);
+          const int pb = std::max(x_pos[a], x_pos[b]);
+          const double* block = qr.CovarianceBlock(pa, pb);
+          if (block == nullptr) continue;
+          const Eigen::Map<const Eigen::MatrixXd> mm(
+              block, ordering.sizes()[pa], ordering.sizes()[pb]);
+          if (x_pos[a] <= x_pos[b]) {
+            P_xx.block(x_offset[a], x_offset[b], mm.rows(), mm.cols()) = mm;
+          } else {
+            P_xx.block(x_offset[a], x_offset[b], mm.cols(), mm.rows()) =
+                mm.transpose();
           }
-          const bool evaluated = problem.Evaluate(i, r, nullptr);
+        }
+        for (size_t c = 0; c < calibration.size(); ++c) {
+          const int pa = x_pos[a], pc = calibration[c];
+          const double* block =
+              qr.CovarianceBlock(std::min(pa, pc), std::max(pa, pc));
+          if (block == nullptr) continue;
+          const Eigen::Map<const Eigen::MatrixXd> mm(
+              block, ordering.sizes()[std::min(pa, pc)],
+              ordering.sizes()[std::max(pa, pc)]);
+          P_xt.block(x_offset[a], t_offset[c], ordering.sizes()[pa],
+                     ordering.sizes()[pc]) =
+              pa < pc ? Eigen::MatrixXd(mm) : Eigen::MatrixXd(mm.transpose());
+        }
+      }
+      const Eigen::MatrixXd conditional =
+          P_xx - P_xt * tt.solve(P_xt.transpose());
+      const double trace = (J * conditional * J.transpose()).trace();
+      if (std::isfinite(trace) && trace > 0.0) {
+        per_part[static_cast<size_t>(part) * num_scales + s->second] += trace;
+      }
+      // The posterior-mean correction: E[r] - r(x) over the states' spread,
+      // by the sigma points x +- s_j (conditional = S S^T):
+      //   (1/2) sum_j (r(x + s_j) + r(x - s_j) - 2 r(x)).
+      {
+        const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(conditional);
+        if (eig.info() == Eigen::Success) {
+          const Eigen::MatrixXd S =
+              eig.eigenvectors() *
+              eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal();
+          std::vector<double> base(m), plus(m), minus(m), corr(m, 0.0);
+          bool ok = problem.Evaluate(i, base.data(), nullptr);
+          // The row's state values, put back exactly after each point.
+          std::vector<double> held;
           for (int k : states) {
             const ParameterBlock& b = problem.parameter(blocks[k]);
-            std::copy(held.begin() + o, held.begin() + o + b.size, b.data);
-            o += b.size;
+            held.insert(held.end(), b.data, b.data + b.size);
           }
-          return evaluated;
-        };
-        for (int j = 0; ok && j < dx; ++j) {
-          const Eigen::VectorXd col = S.col(j);
-          ok = at(col, 1.0, plus.data()) && at(col, -1.0, minus.data());
-          for (int e = 0; ok && e < m; ++e) {
-            corr[e] += 0.5 * (plus[e] + minus[e] - 2.0 * base[e]);
+          auto at = [&](const Eigen::VectorXd& dxv, double sign, double* r) {
+            size_t o = 0;
+            for (size_t a = 0; a < states.size(); ++a) {
+              const ParameterBlock& b = problem.parameter(blocks[states[a]]);
+              for (int c = 0, f = 0; c < b.size; ++c) {
+                if (!b.IsFixed(c)) b.data[c] += sign * dxv[x_offset[a] + f++];
+              }
+            }
+            const bool evaluated = problem.Evaluate(i, r, nullptr);
+            for (int k : states) {
+              const ParameterBlock& b = problem.parameter(blocks[k]);
+              std::copy(held.begin() + o, held.begin() + o + b.size, b.data);
+              o += b.size;
+            }
+            return evaluated;
+          };
+          for (int j = 0; ok && j < dx; ++j) {
+            const Eigen::VectorXd col = S.col(j);
+            ok = at(col, 1.0, plus.data()) && at(col, -1.0, minus.data());
+            for (int e = 0; ok && e < m; ++e) {
+              corr[e] += 0.5 * (plus[e] + minus[e] - 2.0 * base[e]);
+            }
           }
+          if (ok) out.corrections.emplace_back(i, corr);
         }
-        if (ok) out.corrections.emplace_back(i, corr);
       }
     }
   }
+  ordering.SumParts(num_scales, per_part, out.leverage.data());
   return out;
 }
 

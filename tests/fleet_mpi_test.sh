@@ -6,7 +6,8 @@
 #                without truths and --estimate_noise: mpirun -np 1, 2 and 3,
 #                at --threads 1 and 2, write the same calibrated setup, byte
 #                for byte (every value and covariance entry), and print the
-#                same report (iterations, cost, fit) as one process.
+#                same report (iterations, cost, fit) as one process; and so
+#                with a range scale under --marginal_scales.
 #   presence     a sensor that only the last log has rows of (another rank's
 #                than rank 0's): the same answer on 1, 2 and 3 ranks; a
 #                sensor no log has rows of is named as not observable, as in
@@ -116,6 +117,20 @@ case "$case_name" in
     same_answer --setup=setup.yaml --logs=@logs.txt
     same_answer --setup=setup.yaml --logs=@logs.txt --truths=@truths.txt \
       --estimate_noise
+    # The scales' marginal likelihood: its leverage summed log by log. A
+    # range beacon with a scale (one true value for every log).
+    cp "$source_dir/data/radar/setup.yaml" scaled.yaml
+    printf '%s\n' '  beacon:' '    type: range' '    position: [0, 50]' \
+      '    std: [0.3]' '    scale: {model: constant, prior_std: [0.1]}' \
+      '    rate: 1.0' >> scaled.yaml
+    make_fleet scaled.yaml 5
+    sed -i 's/prior_std: \[0.1\]}/prior_std: [0.1], true_value: [0.03]}/' \
+      sim.yaml
+    for i in $(seq 1 5); do
+      "$build/fgs_simulate" --setup=sim.yaml --duration=$((100 + 60 * i)) \
+        --seed="$i" --log="log$i.csv" --truth="truth$i.csv" > /dev/null
+    done
+    same_answer --setup=scaled.yaml --logs=@logs.txt --marginal_scales
     ;;
   presence)
     make_fleet "$source_dir/data/radar/setup.yaml" 4
