@@ -75,11 +75,16 @@ bool FilterUpdate::Linearize(const std::vector<int>& rows,
   return true;
 }
 
+double FilterUpdate::PriorMerit(const Eigen::VectorXd& s,
+                                const Eigen::VectorXd& s_hat) const {
+  const Eigen::VectorXd d = Difference(s, s_hat);
+  return 0.5 * d.dot(pss_ldlt_.solve(d));
+}
+
 double FilterUpdate::Merit(const std::vector<int>& rows,
                            const Eigen::VectorXd& s,
                            const Eigen::VectorXd& s_hat) {
-  const Eigen::VectorXd d = Difference(s, s_hat);
-  double merit = 0.5 * d.dot(pss_ldlt_.solve(d));
+  double merit = PriorMerit(s, s_hat);
   for (int e : rows) {
     const MeasurementEntry& entry = graph_.measurements[e];
     const int me =
@@ -95,8 +100,7 @@ double FilterUpdate::Merit(const std::vector<int>& rows,
 
 double FilterUpdate::LinearizedMerit(const Eigen::VectorXd& s,
                                      const Eigen::VectorXd& s_hat) const {
-  const Eigen::VectorXd d = Difference(s, s_hat);
-  double merit = 0.5 * d.dot(pss_ldlt_.solve(d));
+  double merit = PriorMerit(s, s_hat);
   for (int i = 0; i < r_.size(); ++i) merit += 0.5 * r_[i] * r_[i];
   return std::isfinite(merit) ? merit : std::numeric_limits<double>::infinity();
 }

@@ -56,6 +56,9 @@ class FilterUpdate {
   bool Linearize(const std::vector<int>& rows, const Eigen::VectorXd& s);
   double Merit(const std::vector<int>& rows, const Eigen::VectorXd& s,
                const Eigen::VectorXd& s_hat);
+  // (s - s^)^T P_ss^-1 (s - s^) / 2, the merit's prior term.
+  double PriorMerit(const Eigen::VectorXd& s,
+                    const Eigen::VectorXd& s_hat) const;
   // The merit at s from the rows last linearised there (r_).
   double LinearizedMerit(const Eigen::VectorXd& s,
                          const Eigen::VectorXd& s_hat) const;

@@ -51,6 +51,58 @@ bool IsCalibration(const ParameterBlock& b) {
   return b.kind == BlockKind::kBias || b.kind == BlockKind::kScale;
 }
 
+// A scaled row's mean correction E[r] - r(x^) over its states' spread, by
+// the sigma points x^ +- s_j of their covariance (S S^T = cov):
+//   (1/2) sum_j (r(x^ + s_j) + r(x^ - s_j) - 2 r(x^)).
+// states: the row's blocks (indices into its block list) that cov covers,
+// at x_offset in it. The values are put back exactly. False if a point
+// cannot be evaluated.
+bool MeanCorrection(const LeastSquares& problem, int i,
+                    const std::vector<int>& states,
+                    const std::vector<int>& x_offset,
+                    const Eigen::MatrixXd& cov, std::vector<double>* corr) {
+  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(cov);
+  if (eig.info() != Eigen::Success) return false;
+  const Eigen::MatrixXd S =
+      eig.eigenvectors() *
+      eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal();
+  const int m = problem.residual(i).cost->num_residuals();
+  const int* blocks = problem.blocks(i);
+  std::vector<double> base(m), plus(m), minus(m), held;
+  for (int k : states) {
+    const ParameterBlock& b = problem.parameter(blocks[k]);
+    held.insert(held.end(), b.data, b.data + b.size);
+  }
+  auto at = [&](const Eigen::VectorXd& d, double sign, double* r) {
+    for (size_t a = 0; a < states.size(); ++a) {
+      const ParameterBlock& b = problem.parameter(blocks[states[a]]);
+      for (int c = 0, f = 0; c < b.size; ++c) {
+        if (!b.IsFixed(c)) b.data[c] += sign * d[x_offset[a] + f++];
+      }
+    }
+    const bool evaluated = problem.Evaluate(i, r, nullptr);
+    size_t o = 0;
+    for (int k : states) {
+      const ParameterBlock& b = problem.parameter(blocks[k]);
+      std::copy(held.begin() + o, held.begin() + o + b.size, b.data);
+      o += b.size;
+    }
+    return evaluated;
+  };
+  if (!problem.Evaluate(i, base.data(), nullptr)) return false;
+  corr->assign(m, 0.0);
+  for (int j = 0; j < S.cols(); ++j) {
+    const Eigen::VectorXd col = S.col(j);
+    if (!at(col, 1.0, plus.data()) || !at(col, -1.0, minus.data())) {
+      return false;
+    }
+    for (int e = 0; e < m; ++e) {
+      (*corr)[e] += 0.5 * (plus[e] + minus[e] - 2.0 * base[e]);
+    }
+  }
+  return true;
+}
+
 }  // namespace
 
 ScaleLeverage ComputeScaleLeverage(const LeastSquares& problem,
@@ -171,48 +223,9 @@ ScaleLeverage ComputeScaleLeverage(const LeastSquares& problem,
       if (std::isfinite(trace) && trace > 0.0) {
         per_part[static_cast<size_t>(part) * num_scales + s->second] += trace;
       }
-      // The posterior-mean correction: E[r] - r(x) over the states' spread,
-      // by the sigma points x +- s_j (conditional = S S^T):
-      //   (1/2) sum_j (r(x + s_j) + r(x - s_j) - 2 r(x)).
-      {
-        const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(conditional);
-        if (eig.info() == Eigen::Success) {
-          const Eigen::MatrixXd S =
-              eig.eigenvectors() *
-              eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal();
-          std::vector<double> base(m), plus(m), minus(m), corr(m, 0.0);
-          bool ok = problem.Evaluate(i, base.data(), nullptr);
-          // The row's state values, put back exactly after each point.
-          std::vector<double> held;
-          for (int k : states) {
-            const ParameterBlock& b = problem.parameter(blocks[k]);
-            held.insert(held.end(), b.data, b.data + b.size);
-          }
-          auto at = [&](const Eigen::VectorXd& dxv, double sign, double* r) {
-            size_t o = 0;
-            for (size_t a = 0; a < states.size(); ++a) {
-              const ParameterBlock& b = problem.parameter(blocks[states[a]]);
-              for (int c = 0, f = 0; c < b.size; ++c) {
-                if (!b.IsFixed(c)) b.data[c] += sign * dxv[x_offset[a] + f++];
-              }
-            }
-            const bool evaluated = problem.Evaluate(i, r, nullptr);
-            for (int k : states) {
-              const ParameterBlock& b = problem.parameter(blocks[k]);
-              std::copy(held.begin() + o, held.begin() + o + b.size, b.data);
-              o += b.size;
-            }
-            return evaluated;
-          };
-          for (int j = 0; ok && j < dx; ++j) {
-            const Eigen::VectorXd col = S.col(j);
-            ok = at(col, 1.0, plus.data()) && at(col, -1.0, minus.data());
-            for (int e = 0; ok && e < m; ++e) {
-              corr[e] += 0.5 * (plus[e] + minus[e] - 2.0 * base[e]);
-            }
-          }
-          if (ok) out.corrections.emplace_back(i, corr);
-        }
+      std::vector<double> corr;
+      if (MeanCorrection(problem, i, states, x_offset, conditional, &corr)) {
+        out.corrections.emplace_back(i, std::move(corr));
       }
     }
   }

@@ -43,12 +43,12 @@ int SpeedZeroCrossings(const Simulation& sim) {
   return crossings;
 }
 
-// CurvatureAlongPath's slope and curvature are the cost's first and second
-// derivatives along x(t): by central differences of the true cost at t =
-// +-1 on a short step (v a thousandth of the Gauss-Newton step from the
-// automatic start, so that the differences' error, of fourth order, is
-// negligible).
-TEST(GeodesicStep, CurvatureAlongPathIsTheCostsSecondDerivativeAlongIt) {
+// The path's slope and curvature (CurvatureAlong's, with SlopeAlong of a)
+// are the cost's first and second derivatives along x(t): by central
+// differences of the true cost at t = +-1 on a short step (v a thousandth
+// of the Gauss-Newton step from the automatic start, so that the
+// differences' error, of fourth order, is negligible).
+TEST(GeodesicStep, PathCurvatureIsTheCostsSecondDerivativeAlongIt) {
   const fgs::Setup setup = TurnSetup();
   Simulation sim;
   ASSERT_TRUE(Simulate(setup, 2000.0, 4, &sim).ok());
@@ -70,11 +70,10 @@ TEST(GeodesicStep, CurvatureAlongPathIsTheCostsSecondDerivativeAlongIt) {
   ASSERT_TRUE(
       CurvatureAlong(problem, ordering, qr, v, &slope, &gn, &second, &r_vv));
   const Eigen::VectorXd a = -qr.SolveNormalOfRows(r_vv);
-  double path_slope = 0.0, path_gn = 0.0, path_second = 0.0;
-  CurvatureAlongPath(ordering, qr, v, a, r_vv, &path_slope, &path_gn,
-                     &path_second);
-  EXPECT_EQ(path_slope, slope);
-  EXPECT_EQ(path_gn, gn);
+  // SlopeAlong is r^T J d from the rows held: CurvatureAlong's slope, bit
+  // for bit, along v.
+  EXPECT_EQ(SlopeAlong(ordering, qr, v), slope);
+  const double path_second = second + SlopeAlong(ordering, qr, a);
 
   const std::vector<double> saved = SaveValues(problem, ordering);
   auto cost_at = [&](double t) {
@@ -85,7 +84,7 @@ TEST(GeodesicStep, CurvatureAlongPathIsTheCostsSecondDerivativeAlongIt) {
     return f;
   };
   const double plus = cost_at(1.0), minus = cost_at(-1.0);
-  const double path_curvature = path_gn + path_second;
+  const double path_curvature = gn + path_second;
   const double line_curvature = gn + second;
   ASSERT_GT(path_curvature, 0.0);
   EXPECT_NEAR(0.5 * (plus - minus), slope, 1e-4 * std::abs(slope));

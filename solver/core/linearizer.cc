@@ -455,34 +455,24 @@ bool CurvatureAlong(const LeastSquares& problem, const Ordering& ordering,
   return total[4] == 0.0;
 }
 
-void CurvatureAlongPath(const Ordering& ordering, const BlockQr& qr,
-                        const Eigen::VectorXd& v, const Eigen::VectorXd& a,
-                        const std::vector<Eigen::VectorXd>& r_vv, double* slope,
-                        double* gauss_newton, double* second) {
+double SlopeAlong(const Ordering& ordering, const BlockQr& qr,
+                  const Eigen::VectorXd& a) {
   const int parts = qr.num_parts();
-  std::vector<double> per_part(3 * parts, 0.0);
+  std::vector<double> per_part(parts, 0.0);
   ParallelFor(qr.num_threads(), parts, [&](int p) {
-    std::vector<double> r, jv, ja;
-    double sum[3] = {0.0, 0.0, 0.0};  // a local: no false sharing
+    std::vector<double> r, ja;
+    double sum = 0.0;  // a local: no false sharing
     int first = 0, end = 0;
     qr.InputGroupRange(p, &first, &end);
     for (int g = first; g < end; ++g) {
-      qr.InputRows(g, v, &r, &jv);
       qr.InputRows(g, a, &r, &ja);
-      const Eigen::VectorXd& w = r_vv[g];
-      for (size_t e = 0; e < r.size(); ++e) {
-        sum[0] += r[e] * jv[e];
-        sum[1] += jv[e] * jv[e];
-        sum[2] += r[e] * (ja[e] + (w.size() > 0 ? w[e] : 0.0));
-      }
+      for (size_t e = 0; e < r.size(); ++e) sum += r[e] * ja[e];
     }
-    for (int c = 0; c < 3; ++c) per_part[3 * p + c] = sum[c];
+    per_part[p] = sum;
   });
-  double total[3];
-  ordering.SumParts(3, per_part, total);
-  *slope = total[0];
-  *gauss_newton = total[1];
-  *second = total[2];
+  double total = 0.0;
+  ordering.SumParts(1, per_part, &total);
+  return total;
 }
 
 std::vector<double> SaveValues(const LeastSquares& problem,

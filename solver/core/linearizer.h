@@ -129,16 +129,12 @@ bool CurvatureAlong(const LeastSquares& problem, const Ordering& ordering,
                     std::vector<Eigen::VectorXd>* r_vv = nullptr,
                     double* r_vv_norm2 = nullptr);
 
-// Along the path x + t v + t^2 a / 2 (a step v and its geodesic
-// acceleration a) from the point qr was linearised at: *slope = r^T J v,
-// *gauss_newton = |J v|^2 and *second = r^T (r_vv + J a), with r_vv as
-// SecondDerivativeAlong gave it (an empty group's counts as zero), so that
-// the cost along the path is f + t slope + t^2 (gauss_newton + second) / 2
-// + O(t^3). No residual is evaluated.
-void CurvatureAlongPath(const Ordering& ordering, const BlockQr& qr,
-                        const Eigen::VectorXd& v, const Eigen::VectorXd& a,
-                        const std::vector<Eigen::VectorXd>& r_vv, double* slope,
-                        double* gauss_newton, double* second);
+// r^T J a from the rows qr holds (CurvatureAlong's slope, without
+// evaluating a residual). With a the geodesic acceleration of a step v
+// (core/trust_region.h), the cost along x + t v + t^2 a / 2 has the
+// curvature |J v|^2 + r^T r_vv + r^T J a. Collective.
+double SlopeAlong(const Ordering& ordering, const BlockQr& qr,
+                  const Eigen::VectorXd& a);
 
 // The values of the ordering's blocks, and putting them back.
 std::vector<double> SaveValues(const LeastSquares& problem,

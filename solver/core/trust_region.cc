@@ -237,12 +237,9 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
               std::min(t_max, kMaxAcceleration / (2.0 * std::sqrt(a2 / v2)));
         }
         if (std::isfinite(t_path) && t_path >= 1.0) {
-          double path_slope = 0.0, path_gn = 0.0, path_second = 0.0;
-          CurvatureAlongPath(ordering, *qr, dx, accel, r_vv, &path_slope,
-                             &path_gn, &path_second);
           path = true;
           t_max = t_path;
-          curvature = path_gn + path_second;
+          curvature += SlopeAlong(ordering, *qr, accel);
         }
         if (curvature > 0.0 && slope < 0.0) {
           t = std::min(-slope / curvature, t_max);
