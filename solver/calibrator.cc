@@ -94,8 +94,18 @@ Status LogsOnlyCovariances(JointProblem& jp,
     if (f.failed()) return FaultStatus(problem, ordering, f);
     int bad = -1, component = 0;
     if (qr.Factorize(nullptr, &bad, &component)) {
+      // The shared blocks are the tail (calibration_problem.h), which
+      // TailCovariances covers; every block's if one were not.
       std::vector<Eigen::MatrixXd> covs;
-      qr.MarginalCovariances(&covs);
+      qr.TailCovariances(&covs);
+      for (size_t i = 0; i < shared_blocks.size(); ++i) {
+        const int b = jp.Block(shared_blocks[i]);
+        if (b >= 0 && ordering.position(b) >= 0 &&
+            covs[ordering.position(b)].size() == 0) {
+          qr.MarginalCovariances(&covs);
+          break;
+        }
+      }
       for (size_t i = 0; i < shared_blocks.size(); ++i) {
         const int b = jp.Block(shared_blocks[i]);
         if (b >= 0 && ordering.position(b) >= 0) {
@@ -204,6 +214,8 @@ Status RunPass(const Setup& setup, const std::vector<CalibrationLog>& logs,
     FGS_RETURN_IF_ERROR(EstimateNoise(setup, graphs, ordering,
                                       *solved.factorization, &pass->noise));
   }
+  // Not needed from here on: freed before the next factorisation is made.
+  pass->solved.factorization.reset();
   return LogsOnlyCovariances(jp, shared_blocks, options.num_threads, exchange,
                              pass);
 }

@@ -92,13 +92,13 @@ BlockQr::BlockQr(std::vector<int> block_sizes, BlockPartition partition)
 }
 
 void BlockQr::Reserve(size_t num_groups, size_t num_doubles, int p) {
-  // Factorising adds about one group per block, of about half the input's
-  // size in all (the rows carried on are at most the block's width).
+  // Factorising adds about one group per block (its values go apart, in
+  // made: Restart).
   Part& part = parts_[p];
   const size_t blocks = static_cast<size_t>(part.end - part.begin);
   part.groups.reserve(num_groups + blocks);
   part.group_blocks.reserve(3 * (num_groups + blocks));
-  part.data.reserve(num_doubles + num_doubles / 2);
+  part.data.reserve(num_doubles);
 }
 
 void BlockQr::Clear() {
@@ -106,6 +106,7 @@ void BlockQr::Clear() {
     part.groups.clear();
     part.group_blocks.clear();
     part.data.clear();
+    part.made.clear();
     part.entries.clear();
     part.r_data.clear();
     part.has_input_marks = false;
@@ -155,13 +156,16 @@ void BlockQr::Restart(Part* part) {
   if (!part->has_input_marks) {
     part->input_groups = part->groups.size();
     part->input_group_blocks = part->group_blocks.size();
-    part->input_data = part->data.size();
     part->has_input_marks = true;
+    // Eliminating carries on, and leaves in R, at most about as many values
+    // as came in (so they are seldom regrown and copied).
+    part->made.reserve(part->data.size());
+    part->r_data.reserve(part->data.size());
     return;
   }
   part->groups.resize(part->input_groups);
   part->group_blocks.resize(part->input_group_blocks);
-  part->data.resize(part->input_data);
+  part->made.clear();
   std::fill(head_.begin() + part->begin, head_.begin() + part->end, -1);
   std::fill(tail_.begin() + part->begin, tail_.begin() + part->end, -1);
   for (size_t g = 0; g < part->groups.size(); ++g) {
@@ -171,7 +175,7 @@ void BlockQr::Restart(Part* part) {
 }
 
 int BlockQr::NewGroup(Part* part, const int* blocks, int num_blocks, int rows,
-                      int width) {
+                      int width, bool made) {
   Group g;
   g.rows = rows;
   g.width = width;
@@ -179,9 +183,10 @@ int BlockQr::NewGroup(Part* part, const int* blocks, int num_blocks, int rows,
   g.blocks_at = part->group_blocks.size();
   part->group_blocks.insert(part->group_blocks.end(), blocks,
                             blocks + num_blocks);
-  g.data_at = part->data.size();
-  part->data.resize(part->data.size() + static_cast<size_t>(rows) * (width + 1),
-                    0.0);
+  g.made = made;
+  std::vector<double>& values = made ? part->made : part->data;
+  g.data_at = values.size();
+  values.resize(values.size() + static_cast<size_t>(rows) * (width + 1), 0.0);
   part->groups.push_back(g);
   return static_cast<int>(part->groups.size()) - 1;
 }
@@ -238,10 +243,10 @@ void BlockQr::AddRows(const std::vector<int>& blocks,
   }
   int width = 0;
   for (int k = 0; k < num_distinct; ++k) width += sizes_[distinct[k]];
-  const int g = NewGroup(part, distinct, num_distinct, m, width);
+  const int g = NewGroup(part, distinct, num_distinct, m, width, false);
   part->groups[g].tag = tag;
   part->groups[g].direct = direct;
-  double* a = &part->data[part->groups[g].data_at];  // column-major, zeroed
+  double* a = GroupData(part, part->groups[g]);  // column-major, zeroed
   auto column_of = [&](int block) {
     int col = 0;
     for (int k = 0; distinct[k] != block; ++k) col += sizes_[distinct[k]];
@@ -333,7 +338,7 @@ bool BlockQr::Eliminate(Part* part, const double* damping, int* bad_block,
     for (int g = head_[j]; g >= 0; g = part->groups[g].next) {
       const Group& group = part->groups[g];
       const int m = group.rows;
-      const double* d = &part->data[group.data_at];
+      const double* d = GroupData(*part, group);
       const int* b = &part->group_blocks[group.blocks_at];
       int c = 0;
       for (int k = 0, gc = 0; k < group.num_blocks; ++k) {
@@ -398,9 +403,10 @@ bool BlockQr::Eliminate(Part* part, const double* damping, int* bad_block,
     const int keep = std::min(rows, width) - sj;
     if (cols.size() > 1 && keep > 0) {
       const int rest = width - sj;
-      const int g = NewGroup(part, cols.data() + 1,
-                             static_cast<int>(cols.size()) - 1, keep, rest);
-      double* out = &part->data[part->groups[g].data_at];  // zeroed
+      const int g =
+          NewGroup(part, cols.data() + 1, static_cast<int>(cols.size()) - 1,
+                   keep, rest, true);
+      double* out = GroupData(part, part->groups[g]);  // zeroed
       for (int k = 0; k < rest; ++k) {
         for (int i = 0; i <= std::min(k, keep - 1); ++i) {
           out[static_cast<size_t>(k) * keep + i] = at(sj + i, sj + k);
@@ -466,9 +472,9 @@ void BlockQr::StackOnTail() {
   const int segments = num_parts() - 1;
   auto add = [&](const int* blocks, int num_blocks, int rows, int width,
                  const double* data) {
-    const int copy = NewGroup(tail, blocks, num_blocks, rows, width);
+    const int copy = NewGroup(tail, blocks, num_blocks, rows, width, true);
     std::copy_n(data, static_cast<size_t>(rows) * (width + 1),
-                &tail->data[tail->groups[copy].data_at]);
+                GroupData(tail, tail->groups[copy]));
     Push(tail, copy);
   };
   if (exchange_ == nullptr || exchange_->size() == 1) {
@@ -477,7 +483,7 @@ void BlockQr::StackOnTail() {
       for (int g : from.to_tail) {
         const Group& group = from.groups[g];
         add(&from.group_blocks[group.blocks_at], group.num_blocks, group.rows,
-            group.width, &from.data[group.data_at]);
+            group.width, GroupData(from, group));
       }
     }
     return;
@@ -498,7 +504,7 @@ void BlockQr::StackOnTail() {
       }
       out.push_back(group.rows);
       out.push_back(group.width);
-      const double* d = &from.data[group.data_at];
+      const double* d = GroupData(from, group);
       out.insert(out.end(), d,
                  d + static_cast<size_t>(group.rows) * (group.width + 1));
     }
@@ -603,7 +609,7 @@ void BlockQr::InputRows(int group, const Eigen::VectorXd& dx,
   const Part& part = parts_[p];
   const Group& g = part.groups[group - input_first_[p]];
   const int m = g.rows;
-  const double* d = &part.data[g.data_at];
+  const double* d = GroupData(part, g);
   r->assign(d + static_cast<size_t>(g.width) * m,
             d + static_cast<size_t>(g.width + 1) * m);
   j_dx->assign(m, 0.0);
@@ -661,7 +667,7 @@ Eigen::VectorXd BlockQr::SolveNormalOfRows(
       if (w.size() == 0) continue;
       CHECK_EQ(w.size(), g.rows);
       const int m = g.rows;
-      const double* d = &part.data[g.data_at];
+      const double* d = GroupData(part, g);
       int c = 0;
       for (int k = 0; k < g.num_blocks; ++k) {
         const int b = part.group_blocks[g.blocks_at + k];
@@ -811,6 +817,13 @@ void BlockQr::MarginalCovariances(std::vector<Eigen::MatrixXd>* covs) const {
   ParallelFor(num_threads_, num_parts() - 1,
               [&](int s) { SelectedInverse(&parts_[s], covs); });
   has_sigma_ = true;
+}
+
+void BlockQr::TailCovariances(std::vector<Eigen::MatrixXd>* covs) const {
+  CHECK(factorized_);
+  covs->assign(num_blocks(), Eigen::MatrixXd());
+  SelectedInverse(&parts_.back(), covs);
+  has_sigma_ = false;
 }
 
 const double* BlockQr::CovarianceBlock(int j, int i) const {

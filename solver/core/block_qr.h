@@ -153,6 +153,11 @@ class BlockQr {
   // k, i in N(j) lies in the pattern (N(j) is a clique of the filled graph),
   // so this is linear in the number of states in time order. The same
   void MarginalCovariances(std::vector<Eigen::MatrixXd>* covs) const;
+  // The same for the tail's blocks alone (the rest of *covs left empty):
+  // the tail is eliminated last, so its covariance needs only its own rows
+  // of R, and none of the segments' memory or time. CovarianceBlock does
+  // not read it.
+  void TailCovariances(std::vector<Eigen::MatrixXd>* covs) const;
   // After MarginalCovariances: the covariance Sigma_ji (size_j x size_i,
   // column-major) of blocks j <= i that share a row of R (any two blocks a
   // residual touches do), or null outside R's pattern.
@@ -168,8 +173,9 @@ class BlockQr {
     int next = -1;  // the next pending group of the same first block
     int tag = -1;
     bool direct = false;   // a segment's rows on the tail alone
+    bool made = false;     // made by a factorisation (else rows added)
     size_t blocks_at = 0;  // in group_blocks
-    size_t data_at = 0;    // in data
+    size_t data_at = 0;    // in data, or made if made
   };
   // One block of R's block row j: R_ji, size_j x size_i column-major.
   struct Entry {
@@ -182,14 +188,17 @@ class BlockQr {
     int begin = 0, end = 0;  // its blocks
     std::vector<Group> groups;
     std::vector<int> group_blocks;
+    // The values of the rows added, and of the groups a factorisation
+    // made: apart, so that each is sized once (the rows added exactly, by
+    // Reserve) and a factorisation never copies the rows added to grow.
     std::vector<double> data;
+    std::vector<double> made;
     std::vector<Entry> entries;
     std::vector<double> r_data;
     // The groups and values the rows added occupy (the rest a factorisation
     // made), once a factorisation has run.
     size_t input_groups = 0;
     size_t input_group_blocks = 0;
-    size_t input_data = 0;
     bool has_input_marks = false;
     // A segment's: the groups its elimination left on the tail, and its
     // rows' squared column norms over the tail's columns.
@@ -199,9 +208,16 @@ class BlockQr {
     // MarginalCovariances' Sigma on the part's rows of R.
     std::vector<double> sigma;
   };
-  // Appends a group over blocks (ascending, given) with its data.
+  // Appends a group over blocks (ascending, given) with its values, zeroed:
+  // rows added, or (made) a factorisation's.
   int NewGroup(Part* part, const int* blocks, int num_blocks, int rows,
-               int width);
+               int width, bool made);
+  static double* GroupData(Part* part, const Group& g) {
+    return (g.made ? part->made : part->data).data() + g.data_at;
+  }
+  static const double* GroupData(const Part& part, const Group& g) {
+    return (g.made ? part.made : part.data).data() + g.data_at;
+  }
   void Push(Part* part, int group);
   // Puts the rows added back in the pending lists, dropping what an earlier
   // factorisation made.
