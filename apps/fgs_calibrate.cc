@@ -5,6 +5,7 @@
 #include <iostream>
 
 #include "apps/app_util.h"
+#include "apps/huge_pages.h"
 #include "gflags/gflags.h"
 #include "problems/path_list.h"
 #include "problems/setup.h"
@@ -62,6 +63,7 @@ std::string Stds(const Eigen::MatrixXd& cov) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  fgs::RestartWithHugePages(argv);
   fgs::InitProgram(
       "Calibrates constant sensor biases and scales from training logs, "
       "jointly over all logs (one calibration, a trajectory per log), with or "
