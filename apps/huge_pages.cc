@@ -5,7 +5,6 @@
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
-#include <string>
 
 namespace fgs {
 namespace {
@@ -15,26 +14,32 @@ constexpr char kTunable[] = "glibc.malloc.hugetlb=1";
 // loader that drops GLIBC_TUNABLES would otherwise loop).
 constexpr char kRestarted[] = "FGS_HUGE_PAGES_RESTARTED";
 
-// True if the kernel gives transparent huge pages only where madvise asks
-// ("always" gives them anyway, "never" not at all).
-bool HugePagesOnRequest() {
-  std::ifstream in("/sys/kernel/mm/transparent_hugepage/enabled");
-  std::string modes;
-  std::getline(in, modes);
-  return modes.find("[madvise]") != std::string::npos;
-}
-
 }  // namespace
+
+std::string HugePageTunables(const char* tunables, const std::string& thp_modes,
+                             bool restarted, bool off) {
+  const std::string before = tunables != nullptr ? tunables : "";
+  // Set already (by the user, or by the run that executed this one).
+  if (off || restarted ||
+      before.find("glibc.malloc.hugetlb") != std::string::npos) {
+    return "";
+  }
+  // "[always]" gives them anyway, "[never]" not at all.
+  if (thp_modes.find("[madvise]") == std::string::npos) return "";
+  return before.empty() ? kTunable : before + ":" + kTunable;
+}
 
 void RestartWithHugePages(char** argv) {
   const char* off = std::getenv("FGS_HUGE_PAGES");
-  if (off != nullptr && std::strcmp(off, "0") == 0) return;
+  std::ifstream in("/sys/kernel/mm/transparent_hugepage/enabled");
+  std::string modes;
+  std::getline(in, modes);
   const char* tunables = std::getenv("GLIBC_TUNABLES");
   const std::string before = tunables != nullptr ? tunables : "";
-  // Set already (by the user, or by the run that executed this one).
-  if (before.find("glibc.malloc.hugetlb") != std::string::npos) return;
-  if (std::getenv(kRestarted) != nullptr || !HugePagesOnRequest()) return;
-  const std::string now = before.empty() ? kTunable : before + ":" + kTunable;
+  const std::string now =
+      HugePageTunables(tunables, modes, std::getenv(kRestarted) != nullptr,
+                       off != nullptr && std::strcmp(off, "0") == 0);
+  if (now.empty()) return;
   if (setenv("GLIBC_TUNABLES", now.c_str(), 1) != 0) return;
   setenv(kRestarted, "1", 1);
   execv("/proc/self/exe", argv);

@@ -524,6 +524,17 @@ TEST(BlockQrPartition, SameFactorisationBitForBitAtEveryThreadCount) {
           }
         }
       }
+      // The tail's alone: the same bits, and nothing for the segments.
+      std::vector<Eigen::MatrixXd> tail;
+      qr.TailCovariances(&tail);
+      ASSERT_EQ(tail.size(), covs.size());
+      for (int j = 0; j < n; ++j) {
+        if (j >= partition.tail_begin) {
+          EXPECT_TRUE(tail[j] == covs[j]) << "block " << j;
+        } else {
+          EXPECT_EQ(tail[j].size(), 0) << "block " << j;
+        }
+      }
       // The tail's rows of R are the sum of the segments' reduced systems
       // with the tail's own rows: its covariance is the dense inverse's.
       Eigen::MatrixXd jd;
