@@ -822,8 +822,7 @@ void BlockQr::MarginalCovariances(std::vector<Eigen::MatrixXd>* covs) const {
 void BlockQr::TailCovariances(std::vector<Eigen::MatrixXd>* covs) const {
   CHECK(factorized_);
   covs->assign(num_blocks(), Eigen::MatrixXd());
-  SelectedInverse(&parts_.back(), covs);
-  has_sigma_ = false;
+  SelectedInverse(&parts_.back(), covs);  // (as MarginalCovariances would)
 }
 
 const double* BlockQr::CovarianceBlock(int j, int i) const {

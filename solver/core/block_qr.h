@@ -155,8 +155,8 @@ class BlockQr {
   void MarginalCovariances(std::vector<Eigen::MatrixXd>* covs) const;
   // The same for the tail's blocks alone (the rest of *covs left empty):
   // the tail is eliminated last, so its covariance needs only its own rows
-  // of R, and none of the segments' memory or time. CovarianceBlock does
-  // not read it.
+  // of R, and none of the segments' memory or time. (CovarianceBlock reads
+  // only what MarginalCovariances made.)
   void TailCovariances(std::vector<Eigen::MatrixXd>* covs) const;
   // After MarginalCovariances: the covariance Sigma_ji (size_j x size_i,
   // column-major) of blocks j <= i that share a row of R (any two blocks a
