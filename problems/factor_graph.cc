@@ -168,6 +168,26 @@ int AddSharedBlock(const Setup& setup, int sensor, bool is_scale, int source,
   return block;
 }
 
+void FactorGraph::MoveInto(LeastSquares* into, int first_own) {
+  int block_offset = 0, residual_offset = 0;
+  into->Append(problem, first_own, &block_offset, &residual_offset);
+  auto block = [&](int* b) {
+    if (*b >= first_own) *b += block_offset;
+  };
+  for (int& b : state_block) block(&b);
+  for (SensorBlocks& s : sensors) {
+    for (int& b : s.bias_block) block(&b);
+    if (s.scale_block >= 0) block(&s.scale_block);
+  }
+  for (MeasurementEntry& m : measurements) {
+    if (m.residual >= 0) m.residual += residual_offset;
+  }
+  for (int& r : motion_residuals) r += residual_offset;
+  if (prior >= 0) prior += residual_offset;
+  problem = into;
+  owned_problem.reset();
+}
+
 std::vector<int> FactorGraph::OrderedBlocks(bool include_constants) const {
   std::vector<int> blocks;
   blocks.reserve(times.size() + 4);

@@ -128,6 +128,11 @@ class FactorGraph {
 
   // The problem, when the graph made its own.
   std::unique_ptr<LeastSquares> owned_problem;
+
+  // Moves the graph's problem (built on its own against `into`'s first
+  // first_own blocks: LeastSquares::Append) to the end of `into`, and
+  // renumbers the graph's blocks and residuals to match.
+  void MoveInto(LeastSquares* into, int first_own);
 };
 
 // Constant biases and scales shared by several graphs built into one

@@ -76,6 +76,49 @@ void LeastSquares::Reserve(int parameter_blocks, int residual_blocks) {
   Grow(&block_list_, static_cast<size_t>(residual_blocks) * 2);
 }
 
+void LeastSquares::Append(LeastSquares* part, int first_own, int* block_offset,
+                          int* residual_offset) {
+  CHECK(part != this);
+  CHECK_LE(first_own, num_parameter_blocks());
+  CHECK_LE(first_own, part->num_parameter_blocks());
+  CHECK(part->mean_correction_.empty());
+  const int block_shift = num_parameter_blocks() - first_own;
+  *block_offset = block_shift;
+  *residual_offset = num_residual_blocks();
+  Reserve(num_parameter_blocks() + part->num_parameter_blocks() - first_own,
+          num_residual_blocks() + part->num_residual_blocks());
+  parameters_.insert(parameters_.end(), part->parameters_.begin() + first_own,
+                     part->parameters_.end());
+  for (ResidualBlock& r : part->residuals_) {
+    const int* blocks = &part->block_list_[r.first_block];
+    const int n = r.num_blocks;
+    r.first_block = static_cast<uint32_t>(block_list_.size());
+    for (int k = 0; k < n; ++k) {
+      block_list_.push_back(blocks[k] < first_own ? blocks[k]
+                                                  : blocks[k] + block_shift);
+    }
+    residuals_.push_back(std::move(r));
+  }
+  for (auto& loss : part->losses_) losses_.push_back(std::move(loss));
+  if (sensor_names.empty()) sensor_names = std::move(part->sensor_names);
+  for (size_t s = 0; s < part->source_names.size(); ++s) {
+    if (part->source_names[s].empty()) continue;
+    if (source_names.size() <= s) source_names.resize(s + 1);
+    source_names[s] = std::move(part->source_names[s]);
+    if (s < part->row_lines.size()) {
+      if (row_lines.size() <= s) row_lines.resize(s + 1);
+      row_lines[s] = std::move(part->row_lines[s]);
+    }
+  }
+  part->parameters_.clear();
+  part->residuals_.clear();
+  part->block_list_.clear();
+  part->losses_.clear();
+  part->sensor_names.clear();
+  part->source_names.clear();
+  part->row_lines.clear();
+}
+
 void LeastSquares::Parameters(int i, double const** values) const {
   const int* b = blocks(i);
   for (int k = 0; k < num_blocks(i); ++k) values[k] = parameters_[b[k]].data;

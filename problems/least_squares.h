@@ -86,6 +86,17 @@ class LeastSquares {
   const ceres::LossFunction* OwnLoss(ceres::LossFunction* loss);
   void Reserve(int parameter_blocks, int residual_blocks);
 
+  // Moves part's blocks from first_own on, and every residual, losses and
+  // names (its sources' files and rows' lines) to the end of this problem,
+  // and leaves part empty. part's blocks below first_own stand for this
+  // problem's blocks of the same index (shared ones, which part was built
+  // against). Part's block b >= first_own is then b + *block_offset here,
+  // and its residual r is r + *residual_offset. So graphs built on their
+  // own, on several threads, and appended in order make the problem that
+  // building them into it one after another makes.
+  void Append(LeastSquares* part, int first_own, int* block_offset,
+              int* residual_offset);
+
   int num_parameter_blocks() const {
     return static_cast<int>(parameters_.size());
   }

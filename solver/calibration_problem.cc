@@ -86,21 +86,52 @@ Status JointProblem::Build(const Setup& setup,
   }
   constraints_.resize(logs.size());
   gated_measurements_.resize(logs.size());
-  // The graphs, one after another (they share the problem) ... A log's
-  // fault is every rank's (so that no rank waits for one that stopped).
-  Status built;
-  for (size_t i = 0; i < logs.size() && built.ok(); ++i) {
+  // The constant biases and scales held at a value (not calibrated) that
+  // this rank's logs have rows of are shared too: added here, before the
+  // graphs, so that building a graph only reads shared_.
+  for (size_t s = 0; s < setup.sensors.size(); ++s) {
+    if (!has_rows[s]) continue;
+    const SensorSpec& spec = setup.sensors[s];
+    if (spec.bias.model == ParameterModel::kConstant) {
+      AddSharedBlock(setup, static_cast<int>(s), /*is_scale=*/false, first_log_,
+                     &shared_, &problem_);
+    }
+    if (spec.scale.enabled()) {
+      AddSharedBlock(setup, static_cast<int>(s), /*is_scale=*/true, first_log_,
+                     &shared_, &problem_);
+    }
+  }
+  // The graphs, each built on its own in parallel against the shared
+  // blocks, then appended to the one problem in log order: the problem
+  // that building them into it one after another makes. A log's fault is
+  // every rank's (so that no rank waits for one that stopped); the first
+  // in log order is reported.
+  const int num_shared = problem_.num_parameter_blocks();
+  graphs_.resize(logs.size());
+  std::vector<Status> statuses(logs.size());
+  ParallelFor(num_threads, static_cast<int>(logs.size()), [&](int i) {
     const CalibrationLog& log = logs[i];
+    auto part = std::make_unique<LeastSquares>();
+    for (int b = 0; b < num_shared; ++b) {
+      const ParameterBlock& shared = problem_.parameter(b);
+      part->AddParameterBlock(shared.data, shared.size, shared);
+    }
     FactorGraphOptions o;
-    o.problem = &problem_;
+    o.problem = part.get();
     o.shared = &shared_;
-    o.source = first_log_ + static_cast<int>(i);
+    o.source = first_log_ + i;
     if (log.has_truth) {
       o.extra_times = TruthStateTimes(log.truth, setup.prior_t, log.rows);
     }
-    auto graph = std::make_unique<FactorGraph>();
-    built = BuildFactorGraph(setup, log.rows, log.path, o, graph.get());
-    graphs_.push_back(std::move(graph));
+    graphs_[i] = std::make_unique<FactorGraph>();
+    statuses[i] =
+        BuildFactorGraph(setup, log.rows, log.path, o, graphs_[i].get());
+    graphs_[i]->owned_problem = std::move(part);
+  });
+  Status built;
+  for (size_t i = 0; i < logs.size() && built.ok(); ++i) built = statuses[i];
+  if (built.ok()) {
+    for (auto& graph : graphs_) graph->MoveInto(&problem_, num_shared);
   }
   FGS_RETURN_IF_ERROR(AgreeOnStatus(share.exchange, built));
   // ... then each log started on its own, the logs in parallel: each

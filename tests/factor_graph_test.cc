@@ -6,6 +6,7 @@
 
 #include "problems/factor_graph.h"
 
+#include <memory>
 #include <string>
 #include <vector>
 
@@ -115,6 +116,134 @@ sensors:
   for (const MeasurementEntry& m : graph.measurements) {
     EXPECT_EQ(m.prev_state + 1, m.state) << "row " << m.row;
     EXPECT_NEAR(m.dt, 0.2, 1e-12);
+  }
+}
+
+// Two logs sharing a calibrated gnss offset and a held wheel scale: built
+// one after another into one problem, and built each on its own against
+// the shared blocks and then appended (FactorGraph::MoveInto, as the
+// calibrator's threads do), the problems are the same: every block's values
+// and tags, every residual's blocks, kind, source and row, the same
+// residuals at the same values, the same names, and the graphs' indices
+// renumbered to match.
+constexpr char kTwoLogs[] = R"(state: cv
+motion: {q: 0.2}
+prior: {t: 0, mean: [0, 0, 1, 0.5], std: [5, 5, 1, 1]}
+sensors:
+  gnss:
+    type: gnss_position
+    std: [1, 1]
+    bias: {model: constant, prior_std: [3, 3]}
+  wheel: {type: speed, std: [0.1], scale: {model: constant, value: [0.01]}}
+  beacon:
+    type: range
+    position: [3, 4]
+    std: [0.5]
+    bias: {model: random_walk, q: 0.01, prior_std: [1]}
+)";
+
+TEST(FactorGraph, GraphsBuiltApartAndMovedInAreTheGraphsBuiltInto) {
+  const fgs::Setup setup = Parse(kTwoLogs);
+  std::vector<std::vector<Measurement>> logs(2);
+  for (int i = 0; i < 2; ++i) {
+    for (int k = 1; k <= 6 + 2 * i; ++k) {
+      const double t = 0.5 * k + 0.1 * i;
+      logs[i].push_back(Row(setup, "gnss", t, 0.5 * t + i, 0.25 * t));
+      logs[i].push_back(Row(setup, "wheel", t + 0.25, 1.1));
+      logs[i].push_back(Row(setup, "beacon", t + 0.125, 5.0 - 0.1 * t));
+    }
+    for (size_t r = 0; r < logs[i].size(); ++r) {
+      logs[i][r].line = static_cast<int>(r) + 2;
+    }
+  }
+  auto shared_blocks = [&](SharedParameters* shared, LeastSquares* problem) {
+    AddSharedBlock(setup, 0, false, 0, shared, problem);
+    AddSharedBlock(setup, 1, true, 0, shared, problem);
+  };
+  // One after another.
+  SharedParameters shared_a(setup);
+  LeastSquares a;
+  shared_blocks(&shared_a, &a);
+  std::vector<std::unique_ptr<FactorGraph>> graphs_a;
+  for (int i = 0; i < 2; ++i) {
+    FactorGraphOptions o;
+    o.problem = &a;
+    o.shared = &shared_a;
+    o.source = i;
+    graphs_a.push_back(std::make_unique<FactorGraph>());
+    ASSERT_TRUE(BuildFactorGraph(setup, logs[i], "log" + std::to_string(i), o,
+                                 graphs_a.back().get())
+                    .ok());
+  }
+  // Apart, then moved in.
+  SharedParameters shared_b(setup);
+  LeastSquares b;
+  shared_blocks(&shared_b, &b);
+  const int num_shared = b.num_parameter_blocks();
+  std::vector<std::unique_ptr<FactorGraph>> graphs_b;
+  for (int i = 0; i < 2; ++i) {
+    auto part = std::make_unique<LeastSquares>();
+    for (int k = 0; k < num_shared; ++k) {
+      part->AddParameterBlock(b.parameter(k).data, b.parameter(k).size,
+                              b.parameter(k));
+    }
+    FactorGraphOptions o;
+    o.problem = part.get();
+    o.shared = &shared_b;
+    o.source = i;
+    graphs_b.push_back(std::make_unique<FactorGraph>());
+    ASSERT_TRUE(BuildFactorGraph(setup, logs[i], "log" + std::to_string(i), o,
+                                 graphs_b.back().get())
+                    .ok());
+    graphs_b.back()->owned_problem = std::move(part);
+  }
+  for (auto& g : graphs_b) g->MoveInto(&b, num_shared);
+
+  ASSERT_EQ(a.num_parameter_blocks(), b.num_parameter_blocks());
+  ASSERT_EQ(a.num_residual_blocks(), b.num_residual_blocks());
+  EXPECT_EQ(a.source_names, b.source_names);
+  EXPECT_EQ(a.row_lines, b.row_lines);
+  EXPECT_EQ(a.sensor_names, b.sensor_names);
+  for (int k = 0; k < a.num_parameter_blocks(); ++k) {
+    const ParameterBlock& pa = a.parameter(k);
+    const ParameterBlock& pb = b.parameter(k);
+    ASSERT_EQ(pa.size, pb.size) << k;
+    EXPECT_EQ(pa.kind, pb.kind) << k;
+    EXPECT_EQ(pa.source, pb.source) << k;
+    EXPECT_EQ(pa.t, pb.t) << k;
+    EXPECT_EQ(pa.constant, pb.constant) << k;
+    for (int e = 0; e < pa.size; ++e) EXPECT_EQ(pa.data[e], pb.data[e]) << k;
+  }
+  for (int r = 0; r < a.num_residual_blocks(); ++r) {
+    ASSERT_EQ(a.num_blocks(r), b.num_blocks(r)) << r;
+    for (int k = 0; k < a.num_blocks(r); ++k) {
+      EXPECT_EQ(a.blocks(r)[k], b.blocks(r)[k]) << r;
+    }
+    EXPECT_EQ(a.residual(r).kind, b.residual(r).kind) << r;
+    EXPECT_EQ(a.residual(r).source, b.residual(r).source) << r;
+    EXPECT_EQ(a.residual(r).row, b.residual(r).row) << r;
+    const int m = a.residual(r).cost->num_residuals();
+    ASSERT_EQ(m, b.residual(r).cost->num_residuals()) << r;
+    std::vector<double> ra(m), rb(m);
+    ASSERT_TRUE(a.Evaluate(r, ra.data(), nullptr));
+    ASSERT_TRUE(b.Evaluate(r, rb.data(), nullptr));
+    EXPECT_EQ(ra, rb) << r;
+  }
+  for (int i = 0; i < 2; ++i) {
+    const FactorGraph& ga = *graphs_a[i];
+    const FactorGraph& gb = *graphs_b[i];
+    EXPECT_EQ(gb.problem, &b);
+    EXPECT_EQ(ga.state_block, gb.state_block);
+    EXPECT_EQ(ga.motion_residuals, gb.motion_residuals);
+    EXPECT_EQ(ga.prior, gb.prior);
+    ASSERT_EQ(ga.measurements.size(), gb.measurements.size());
+    for (size_t k = 0; k < ga.measurements.size(); ++k) {
+      EXPECT_EQ(ga.measurements[k].residual, gb.measurements[k].residual);
+    }
+    for (size_t s = 0; s < ga.sensors.size(); ++s) {
+      EXPECT_EQ(ga.sensors[s].bias_block, gb.sensors[s].bias_block) << s;
+      EXPECT_EQ(ga.sensors[s].scale_block, gb.sensors[s].scale_block) << s;
+    }
   }
 }
 
