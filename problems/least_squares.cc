@@ -70,10 +70,13 @@ void Grow(std::vector<T>* v, size_t n) {
 
 }  // namespace
 
-void LeastSquares::Reserve(int parameter_blocks, int residual_blocks) {
+void LeastSquares::Reserve(int parameter_blocks, int residual_blocks,
+                           int64_t block_entries) {
   Grow(&parameters_, parameter_blocks);
   Grow(&residuals_, residual_blocks);
-  Grow(&block_list_, static_cast<size_t>(residual_blocks) * 2);
+  Grow(&block_list_, block_entries >= 0
+                         ? static_cast<size_t>(block_entries)
+                         : static_cast<size_t>(residual_blocks) * 2);
 }
 
 void LeastSquares::Append(LeastSquares* part, int first_own, int* block_offset,
@@ -86,7 +89,8 @@ void LeastSquares::Append(LeastSquares* part, int first_own, int* block_offset,
   *block_offset = block_shift;
   *residual_offset = num_residual_blocks();
   Reserve(num_parameter_blocks() + part->num_parameter_blocks() - first_own,
-          num_residual_blocks() + part->num_residual_blocks());
+          num_residual_blocks() + part->num_residual_blocks(),
+          num_block_entries() + part->num_block_entries());
   parameters_.insert(parameters_.end(), part->parameters_.begin() + first_own,
                      part->parameters_.end());
   for (ResidualBlock& r : part->residuals_) {

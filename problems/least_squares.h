@@ -84,7 +84,13 @@ class LeastSquares {
                        const ResidualBlock& tag);
   // Takes ownership of a loss that residuals point to.
   const ceres::LossFunction* OwnLoss(ceres::LossFunction* loss);
-  void Reserve(int parameter_blocks, int residual_blocks);
+  // Room for this many blocks and residuals, and residuals' block entries
+  // (-1: two per residual).
+  void Reserve(int parameter_blocks, int residual_blocks,
+               int64_t block_entries = -1);
+  int64_t num_block_entries() const {
+    return static_cast<int64_t>(block_list_.size());
+  }
 
   // Moves part's blocks from first_own on, and every residual, losses and
   // names (its sources' files and rows' lines) to the end of this problem,

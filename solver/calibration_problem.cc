@@ -131,6 +131,16 @@ Status JointProblem::Build(const Setup& setup,
   Status built;
   for (size_t i = 0; i < logs.size() && built.ok(); ++i) built = statuses[i];
   if (built.ok()) {
+    // Room for all of them first, so that appending never regrows.
+    int blocks = problem_.num_parameter_blocks();
+    int residuals = problem_.num_residual_blocks();
+    int64_t entries = problem_.num_block_entries();
+    for (const auto& graph : graphs_) {
+      blocks += graph->problem->num_parameter_blocks() - num_shared;
+      residuals += graph->problem->num_residual_blocks();
+      entries += graph->problem->num_block_entries();
+    }
+    problem_.Reserve(blocks, residuals, entries);
     for (auto& graph : graphs_) graph->MoveInto(&problem_, num_shared);
   }
   FGS_RETURN_IF_ERROR(AgreeOnStatus(share.exchange, built));
