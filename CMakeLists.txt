@@ -59,7 +59,7 @@ if(FGS_WITH_MPI)
 endif()
 
 # apps/: the command-line programs, one fgs_*.cc each.
-add_library(fgs_app_util STATIC apps/app_util.cc apps/huge_pages.cc)
+add_library(fgs_app_util STATIC apps/app_util.cc apps/batch_heap.cc)
 target_link_libraries(fgs_app_util PUBLIC fgs_solver gflags)
 if(FGS_WITH_MPI)
   target_link_libraries(fgs_app_util PUBLIC fgs_mpi)

@@ -5,7 +5,7 @@
 #include <iostream>
 
 #include "apps/app_util.h"
-#include "apps/huge_pages.h"
+#include "apps/batch_heap.h"
 #include "gflags/gflags.h"
 #include "problems/path_list.h"
 #include "problems/setup.h"
@@ -63,7 +63,7 @@ std::string Stds(const Eigen::MatrixXd& cov) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  fgs::RestartWithHugePages(argv);
+  fgs::SetUpBatchHeap(argv);
   fgs::InitProgram(
       "Calibrates constant sensor biases and scales from training logs, "
       "jointly over all logs (one calibration, a trajectory per log), with or "

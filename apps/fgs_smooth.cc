@@ -8,7 +8,7 @@
 #include <iostream>
 
 #include "apps/app_util.h"
-#include "apps/huge_pages.h"
+#include "apps/batch_heap.h"
 #include "gflags/gflags.h"
 #include "problems/log.h"
 #include "problems/path_list.h"
@@ -168,7 +168,7 @@ fgs::Status CheckMode(bool guess_is_file) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  fgs::RestartWithHugePages(argv);
+  fgs::SetUpBatchHeap(argv);
   fgs::InitProgram(
       "Batch-smooths a measurement log: the maximum a posteriori trajectory, "
       "biases and scales, the marginal covariance of every state, and how "

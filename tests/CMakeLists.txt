@@ -23,7 +23,7 @@ foreach(source ${FGS_TEST_SOURCES})
   add_executable(${name} ${source})
   target_link_libraries(${name} PRIVATE fgs_test_util fgs_hard_families
                         GTest::gtest_main)
-  if(name STREQUAL "huge_pages_test")  # tests a part of the programs
+  if(name STREQUAL "batch_heap_test")  # tests a part of the programs
     target_link_libraries(${name} PRIVATE fgs_app_util)
   endif()
   # The programs a test runs must be built first.

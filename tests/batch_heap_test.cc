@@ -1,7 +1,7 @@
-// The batch programs' restart with huge pages (apps/huge_pages.h): when it
-// restarts, what it keeps, and that the answer is the same.
+// The batch programs' heap (apps/batch_heap.h): when they restart with huge
+// pages, what the restart keeps, and that the answer is the same.
 
-#include "apps/huge_pages.h"
+#include "apps/batch_heap.h"
 
 #include <string>
 

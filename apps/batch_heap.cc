@@ -1,7 +1,9 @@
-#include "apps/huge_pages.h"
+#include "apps/batch_heap.h"
 
+#include <malloc.h>
 #include <unistd.h>
 
+#include <climits>
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
@@ -29,6 +31,8 @@ std::string HugePageTunables(const char* tunables, const std::string& thp_modes,
   return before.empty() ? kTunable : before + ":" + kTunable;
 }
 
+namespace {
+
 void RestartWithHugePages(char** argv) {
   const char* off = std::getenv("FGS_HUGE_PAGES");
   std::ifstream in("/sys/kernel/mm/transparent_hugepage/enabled");
@@ -50,6 +54,15 @@ void RestartWithHugePages(char** argv) {
   } else {
     unsetenv("GLIBC_TUNABLES");
   }
+}
+
+}  // namespace
+
+void SetUpBatchHeap(char** argv) {
+  RestartWithHugePages(argv);
+  // (Set after the restart: executing again resets them.)
+  mallopt(M_TRIM_THRESHOLD, INT_MAX);
+  mallopt(M_MMAP_THRESHOLD, 32 * 1024 * 1024);  // glibc's largest
 }
 
 }  // namespace fgs
