@@ -94,22 +94,16 @@ Status LogsOnlyCovariances(JointProblem& jp,
     if (f.failed()) return FaultStatus(problem, ordering, f);
     int bad = -1, component = 0;
     if (qr.Factorize(nullptr, &bad, &component)) {
-      // The shared blocks are the tail (calibration_problem.h), which
-      // TailCovariances covers; every block's if one were not.
+      // The shared blocks (biases and scales, ordered last) are the
+      // ordering's tail (core/linearizer.h), which TailCovariances covers.
       std::vector<Eigen::MatrixXd> covs;
       qr.TailCovariances(&covs);
       for (size_t i = 0; i < shared_blocks.size(); ++i) {
         const int b = jp.Block(shared_blocks[i]);
-        if (b >= 0 && ordering.position(b) >= 0 &&
-            covs[ordering.position(b)].size() == 0) {
-          qr.MarginalCovariances(&covs);
-          break;
-        }
-      }
-      for (size_t i = 0; i < shared_blocks.size(); ++i) {
-        const int b = jp.Block(shared_blocks[i]);
         if (b >= 0 && ordering.position(b) >= 0) {
           pass->logs_cov[i] = covs[ordering.position(b)];
+          CHECK_GT(pass->logs_cov[i].size(), 0)
+              << "a shared block off the tail";
         }
       }
       return Status::Ok();

@@ -92,8 +92,8 @@ BlockQr::BlockQr(std::vector<int> block_sizes, BlockPartition partition)
 }
 
 void BlockQr::Reserve(size_t num_groups, size_t num_doubles, int p) {
-  // Factorising adds about one group per block (its values go apart, in
-  // made: Restart).
+  // Factorising adds about one group per block; their values go in made,
+  // which the first factorisation reserves (Restart).
   Part& part = parts_[p];
   const size_t blocks = static_cast<size_t>(part.end - part.begin);
   part.groups.reserve(num_groups + blocks);
