@@ -4,7 +4,6 @@
 #include <cmath>
 #include <limits>
 
-#include "Eigen/Eigenvalues"
 #include "factors/angles.h"
 
 namespace fgs {
@@ -12,8 +11,9 @@ namespace {
 
 constexpr int kMaxIterations = 10;
 constexpr int kMaxHalvings = 10;
-// A start a row's position gives is tried when the prediction lies more
-// than this many standard deviations from it.
+// A start a row's position gives is tried when the row's innovation at the
+// prediction lies more than this many of its standard deviations (S = J P
+// J^T + I, whitened) from zero.
 constexpr double kStartDistance = 3.0;
 // The linearisation error a used row may have at its inputs' sigma points,
 // in noise standard deviations; below kScreen at the screening points the
@@ -38,13 +38,13 @@ FilterUpdate::FilterUpdate(const FilterLayout& layout, const FactorGraph& graph)
   }
 }
 
-Eigen::VectorXd FilterUpdate::Difference(const Eigen::VectorXd& a,
-                                         const Eigen::VectorXd& b) const {
-  Eigen::VectorXd d = a - b;
-  for (int i = 0; i < d.size(); ++i) {
-    if (s_angle_[i]) d[i] = WrapAngle(d[i]);
+void FilterUpdate::Difference(const Eigen::VectorXd& a,
+                              const Eigen::VectorXd& b,
+                              Eigen::VectorXd* d) const {
+  *d = a - b;
+  for (int i = 0; i < d->size(); ++i) {
+    if (s_angle_[i]) (*d)[i] = WrapAngle((*d)[i]);
   }
-  return d;
 }
 
 void FilterUpdate::Wrap(Eigen::VectorXd* s) const {
@@ -77,8 +77,10 @@ bool FilterUpdate::Linearize(const std::vector<int>& rows,
 
 double FilterUpdate::PriorMerit(const Eigen::VectorXd& s,
                                 const Eigen::VectorXd& s_hat) const {
-  const Eigen::VectorXd d = Difference(s, s_hat);
-  return 0.5 * d.dot(pss_ldlt_.solve(d));
+  Difference(s, s_hat, &prior_d_);
+  prior_solved_ = prior_d_;
+  pss_ldlt_.solveInPlace(prior_solved_);
+  return 0.5 * prior_d_.dot(prior_solved_);
 }
 
 double FilterUpdate::Merit(const std::vector<int>& rows,
@@ -115,37 +117,42 @@ double FilterUpdate::Iterate(const std::vector<int>& rows,
   double merit = at_s ? LinearizedMerit(*s, s_hat) : Merit(rows, *s, s_hat);
   for (int it = 0; it < kMaxIterations && std::isfinite(merit); ++it) {
     if (!at_s && !(at_s = Linearize(rows, *s))) break;
-    const Eigen::VectorXd nu = -r_ - J_.leftCols(ds) * Difference(s_hat, *s);
-    Eigen::MatrixXd S = J_ * P * J_.transpose();
-    S.diagonal().array() += 1.0;
-    const Eigen::LLT<Eigen::MatrixXd> llt(S);
-    if (llt.info() != Eigen::Success) break;
-    const Eigen::VectorXd k_nu =
-        P.topRows(ds) * (J_.transpose() * llt.solve(nu));
-    Eigen::VectorXd next = s_hat + k_nu;
-    Wrap(&next);
-    const Eigen::VectorXd step = Difference(next, *s);
+    Difference(s_hat, *s, &step_);
+    nu_.noalias() = -r_;
+    nu_.noalias() -= J_.leftCols(ds) * step_;
+    JP_.noalias() = J_ * P;
+    S_.noalias() = JP_ * J_.transpose();
+    S_.diagonal().array() += 1.0;
+    llt_.compute(S_);
+    if (llt_.info() != Eigen::Success) break;
+    llt_.solveInPlace(nu_);
+    next_ = s_hat;
+    next_.noalias() += JP_.leftCols(ds).transpose() * nu_;
+    Wrap(&next_);
+    Difference(next_, *s, &step_);
     // A rise of rounding size is no rise: the merit's prior term is a
     // solve with P_ss, whose condition number small process noises make
     // large, and the exact Kalman step of a linear update must pass.
     const double slack = 1e-9 * (1.0 + merit);
     // The step's squared length in the posterior's scale.
-    const double moved = step.dot(pss_ldlt_.solve(step)) +
-                         (J_.leftCols(ds) * step).squaredNorm();
-    bool at_next = Linearize(rows, next);
+    prior_solved_ = step_;
+    pss_ldlt_.solveInPlace(prior_solved_);
+    const double moved =
+        step_.dot(prior_solved_) + (J_.leftCols(ds) * step_).squaredNorm();
+    bool at_next = Linearize(rows, next_);
     double next_merit =
-        at_next ? LinearizedMerit(next, s_hat) : Merit(rows, next, s_hat);
+        at_next ? LinearizedMerit(next_, s_hat) : Merit(rows, next_, s_hat);
     for (int h = 0; h < kMaxHalvings && !(next_merit <= merit + slack); ++h) {
-      next = *s + std::pow(0.5, h + 1) * step;
-      Wrap(&next);
-      next_merit = Merit(rows, next, s_hat);
+      next_ = *s + std::pow(0.5, h + 1) * step_;
+      Wrap(&next_);
+      next_merit = Merit(rows, next_, s_hat);
       at_next = false;
     }
     if (!(next_merit <= merit + slack)) {  // no step lowers the merit
       at_s = false;                        // r_, J_ are at a trial point
       break;
     }
-    *s = next;
+    s->swap(next_);
     merit = next_merit;
     at_s = at_next;
     if (moved < kNegligibleStep) break;
@@ -158,8 +165,6 @@ std::vector<Eigen::VectorXd> FilterUpdate::PositionStarts(
     const std::vector<int>& rows, const Eigen::VectorXd& s_hat,
     const Eigen::MatrixXd& P) {
   std::vector<Eigen::VectorXd> starts;
-  const Eigen::Matrix2d position_cov = P.topLeftCorner(2, 2);
-  const Eigen::LDLT<Eigen::Matrix2d> ldlt(position_cov);
   for (int e : rows) {
     const MeasurementEntry& entry = graph_.measurements[e];
     const SensorSpec& spec = graph_.setup->sensors[entry.sensor];
@@ -184,13 +189,28 @@ std::vector<Eigen::VectorXd> FilterUpdate::PositionStarts(
     context.position[1] = spec.position[1];
     Eigen::Vector2d p;
     if (!type.invert_position(y, context, p.data()) || !p.allFinite()) continue;
-    const Eigen::Vector2d d = p - s_hat.head<2>();
-    if (!(d.dot(ldlt.solve(d)) > kStartDistance * kStartDistance)) continue;
+    if (Expected(entry, s_hat, P)) continue;
     Eigen::VectorXd start = s_hat;
     start.head<2>() = p;
     starts.push_back(start);
   }
   return starts;
+}
+
+bool FilterUpdate::Expected(const MeasurementEntry& entry,
+                            const Eigen::VectorXd& s_hat,
+                            const Eigen::MatrixXd& P) {
+  const int me = graph_.problem->residual(entry.residual).cost->num_residuals();
+  row_r_.resize(me);
+  row_J_.resize(me, layout_.dim());
+  if (!layout_.EvaluateRow(entry, s_hat, row_r_.data(), row_J_)) return false;
+  Eigen::MatrixXd S = row_J_ * P * row_J_.transpose();
+  S.diagonal().array() += 1.0;
+  const Eigen::LLT<Eigen::MatrixXd> llt(S);
+  if (llt.info() != Eigen::Success) return false;
+  const Eigen::Map<const Eigen::VectorXd> nu(row_r_.data(), me);
+  const double d2 = nu.dot(llt.solve(nu));
+  return d2 <= kStartDistance * kStartDistance;
 }
 
 bool FilterUpdate::Linear(int row, const Eigen::VectorXd& s,
@@ -220,12 +240,13 @@ bool FilterUpdate::Linear(int row, const Eigen::VectorXd& s,
   for (int a = 0; a < k; ++a) {
     for (int b = 0; b < k; ++b) sub(a, b) = P(inputs[a], inputs[b]);
   }
-  // L L^T = sub, by eigen-decomposition (sub may be near singular).
-  const Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(sub);
-  if (eig.info() != Eigen::Success) return false;
-  const Eigen::MatrixXd L =
-      eig.eigenvectors() *
-      eig.eigenvalues().cwiseMax(0.0).cwiseSqrt().asDiagonal();
+  // L L^T = sub, by the pivoted LDL^T factorisation, sub = Pi^T U D U^T Pi
+  // and L = Pi^T U D^1/2; sub may be near singular, so D is clamped at 0.
+  const Eigen::LDLT<Eigen::MatrixXd> ldlt(sub);
+  if (ldlt.info() != Eigen::Success) return false;
+  Eigen::MatrixXd L = ldlt.matrixL();
+  L = ldlt.transpositionsP().transpose() *
+      (L * ldlt.vectorD().cwiseMax(0.0).cwiseSqrt().asDiagonal());
   const int me = graph_.problem->residual(entry.residual).cost->num_residuals();
   const Eigen::Map<const Eigen::VectorXd> r0(r_at_s, me);
   Eigen::VectorXd r1(me);

@@ -13,7 +13,8 @@
 //
 // Starts: the prediction, and, where a row gives a position on its own
 // (gnss, a range-bearing inversion) that the prediction does not expect
-// (more than 3 standard deviations away), the prediction moved there; the
+// (an innovation nu^T S^-1 nu above 3^2, with S = J P J^T + I whitened),
+// the prediction moved there; the
 // start that ends at the lower merit wins. A far-off prior then does not
 // decide which of the measurement's basins the filter falls into.
 //
@@ -70,12 +71,16 @@ class FilterUpdate {
   std::vector<Eigen::VectorXd> PositionStarts(const std::vector<int>& rows,
                                               const Eigen::VectorXd& s_hat,
                                               const Eigen::MatrixXd& P);
+  // Whether the row's innovation at the prediction lies within 3 of its
+  // standard deviations; false where the row cannot be evaluated.
+  bool Expected(const MeasurementEntry& entry, const Eigen::VectorXd& s_hat,
+                const Eigen::MatrixXd& P);
   // r_at_s and J: the row's whitened residual and Jacobian at s.
   bool Linear(int row, const Eigen::VectorXd& s, const Eigen::MatrixXd& P,
               const double* r_at_s, const Eigen::Ref<const Eigen::MatrixXd>& J);
-  // s - s^ with the angle components wrapped.
-  Eigen::VectorXd Difference(const Eigen::VectorXd& a,
-                             const Eigen::VectorXd& b) const;
+  // *d = a - b with the angle components wrapped.
+  void Difference(const Eigen::VectorXd& a, const Eigen::VectorXd& b,
+                  Eigen::VectorXd* d) const;
   void Wrap(Eigen::VectorXd* s) const;
 
   const FilterLayout& layout_;
@@ -86,7 +91,14 @@ class FilterUpdate {
   Eigen::VectorXd r_;
   Eigen::MatrixXd J_;
   std::vector<double> row_r_;
+  Eigen::MatrixXd row_J_;
   bool linearized_at_result_ = false;
+  // Scratch of Iterate and PriorMerit, kept so that an update allocates
+  // nothing once the sizes have been seen.
+  Eigen::VectorXd nu_, next_, step_;
+  mutable Eigen::VectorXd prior_d_, prior_solved_;
+  Eigen::MatrixXd JP_, S_;
+  Eigen::LLT<Eigen::MatrixXd> llt_;
 };
 
 }  // namespace fgs
