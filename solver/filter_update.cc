@@ -20,8 +20,8 @@ constexpr double kStartDistance = 3.0;
 // row passes without the full test.
 constexpr double kMaxLinearizationError = 1.0;
 constexpr double kScreen = 0.1;
-// An iterate that moved less than 1e-8 posterior standard deviations (its
-// square here) ends the iteration. Gauss-Newton's next step would be of
+// A step of less than 1e-8 posterior standard deviations (its square here)
+// ends the iteration, untaken. Gauss-Newton's next step would be of
 // rounding size, which an absolute test would chase up to kMaxIterations.
 constexpr double kNegligibleStep = 1e-16;
 
@@ -139,6 +139,9 @@ double FilterUpdate::Iterate(const std::vector<int>& rows,
     pss_ldlt_.solveInPlace(prior_solved_);
     const double moved =
         step_.dot(prior_solved_) + (J_.leftCols(ds) * step_).squaredNorm();
+    // A step of rounding size is not taken: *s is the solution, and r_ and
+    // J_ stay at it.
+    if (moved < kNegligibleStep) break;
     bool at_next = Linearize(rows, next_);
     double next_merit =
         at_next ? LinearizedMerit(next_, s_hat) : Merit(rows, next_, s_hat);
@@ -155,7 +158,6 @@ double FilterUpdate::Iterate(const std::vector<int>& rows,
     s->swap(next_);
     merit = next_merit;
     at_s = at_next;
-    if (moved < kNegligibleStep) break;
   }
   linearized_at_result_ = at_s;
   return merit;

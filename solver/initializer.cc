@@ -16,6 +16,27 @@
 namespace fgs {
 namespace {
 
+// One vector or matrix of a fixed size per state, in one array (a state's
+// own heap allocation each would cost more than its arithmetic).
+class PerState {
+ public:
+  void Resize(int states, int rows, int cols) {
+    rows_ = rows;
+    cols_ = cols;
+    data_.assign(static_cast<size_t>(states) * rows * cols, 0.0);
+  }
+  Eigen::Map<Eigen::MatrixXd> operator[](int k) {
+    return {&data_[static_cast<size_t>(k) * rows_ * cols_], rows_, cols_};
+  }
+  Eigen::Map<const Eigen::MatrixXd> operator[](int k) const {
+    return {&data_[static_cast<size_t>(k) * rows_ * cols_], rows_, cols_};
+  }
+
+ private:
+  int rows_ = 0, cols_ = 0;
+  std::vector<double> data_;
+};
+
 class Filter {
  public:
   // fix: a position for the first state after the prior (start_position.h),
@@ -54,8 +75,14 @@ class Filter {
   // For the backward pass, per state: the [x, walks] part of the filtered
   // and the predicted estimate, and the state transition into it.
   bool keep_ = false;
-  std::vector<Eigen::VectorXd> filtered_s_, predicted_s_;
-  std::vector<Eigen::MatrixXd> filtered_P_, predicted_P_, transition_;
+  PerState filtered_s_, predicted_s_, filtered_P_, predicted_P_, transition_;
+  // Scratch of Predict.
+  MotionPrediction prediction_;
+  Eigen::VectorXd x_;
+  Eigen::MatrixXd FP_;
+  // Scratch of Gate.
+  Eigen::VectorXd gate_r_;
+  Eigen::MatrixXd gate_J_;
 };
 
 void Filter::WrapDyn(Eigen::VectorXd* z) const {
@@ -69,8 +96,9 @@ void Filter::Predict(int k) {
   const double dt = graph_.times[k] - graph_.times[k - 1];
   ceres::CostFunction* motion =
       graph_.problem->residual(graph_.motion_residuals[k - 1]).cost.get();
-  MotionPrediction p;
-  const Eigen::VectorXd x = s_.head(n);
+  MotionPrediction& p = prediction_;
+  x_ = s_.head(n);
+  const Eigen::VectorXd& x = x_;
   // Not converged but finite: the best prediction found, with its own F
   // and Q, is still far better than an identity with a unit Q.
   if (!PredictMotion(motion, *graph_.motion, x.data(), dt, &p) &&
@@ -86,9 +114,11 @@ void Filter::Predict(int k) {
   }
   s_.head(n) = p.x;
   const int d = layout_.dim();
-  P_.topLeftCorner(n, n) = p.F * P_.topLeftCorner(n, n) * p.F.transpose() + p.Q;
+  FP_.noalias() = p.F * P_.topRows(n);
+  P_.topLeftCorner(n, n).noalias() = FP_.leftCols(n) * p.F.transpose();
+  P_.topLeftCorner(n, n) += p.Q;
   if (d > n) {
-    P_.topRightCorner(n, d - n) = p.F * P_.topRightCorner(n, d - n);
+    P_.topRightCorner(n, d - n) = FP_.rightCols(d - n);
     P_.bottomLeftCorner(d - n, n) = P_.topRightCorner(n, d - n).transpose();
   }
   // Random walks step to the block of this state, over the time since
@@ -103,7 +133,7 @@ void Filter::Predict(int k) {
   }
   if (keep_) {
     const int dyn = layout_.dyn_dim();
-    predicted_s_[k] = s_.head(dyn);
+    predicted_s_[k].col(0) = s_.head(dyn);
     predicted_P_[k] = P_.topLeftCorner(dyn, dyn);
     transition_[k] = p.F;
   }
@@ -122,14 +152,14 @@ void Filter::Gate(size_t first, size_t last, std::vector<int>* rows,
     const int me = graph_.problem->residual(m.residual).cost->num_residuals();
     double& threshold = gate_threshold_[m.sensor];
     if (threshold < 0.0) threshold = GateThreshold(gate, me);
-    Eigen::VectorXd r(me);
-    Eigen::MatrixXd J(me, layout_.dim());
+    gate_r_.resize(me);
+    gate_J_.resize(me, layout_.dim());
     GateTest test;
     test.passed = false;
     test.nis = std::numeric_limits<double>::infinity();
     test.threshold = threshold;
-    if (layout_.EvaluateRow(m, s_, r.data(), J)) {
-      test = TestGate(r, J, P_, threshold);
+    if (layout_.EvaluateRow(m, s_, gate_r_.data(), gate_J_)) {
+      test = TestGate(gate_r_, gate_J_, P_, threshold);
     }
     if (test.passed) {
       rows->push_back(static_cast<int>(e));
@@ -162,7 +192,7 @@ void Filter::Store(int k) {
   }
   if (keep_) {
     const int dyn = layout_.dyn_dim();
-    filtered_s_[k] = s_.head(dyn);
+    filtered_s_[k].col(0) = s_.head(dyn);
     filtered_P_[k] = P_.topLeftCorner(dyn, dyn);
   }
 }
@@ -197,11 +227,12 @@ void Filter::Forward(bool keep_for_smoothing,
   const int num_states = graph_.num_states();
   keep_ = keep_for_smoothing;
   if (keep_) {
-    filtered_s_.resize(num_states);
-    predicted_s_.resize(num_states);
-    filtered_P_.resize(num_states);
-    predicted_P_.resize(num_states);
-    transition_.resize(num_states);
+    const int dyn = layout_.dyn_dim();
+    filtered_s_.Resize(num_states, dyn, 1);
+    predicted_s_.Resize(num_states, dyn, 1);
+    filtered_P_.Resize(num_states, dyn, dyn);
+    predicted_P_.Resize(num_states, dyn, dyn);
+    transition_.Resize(num_states, n, n);
   }
   gate_threshold_.assign(graph_.sensors.size(), -1.0);
   s_ = Eigen::VectorXd::Zero(layout_.s_dim());
@@ -277,20 +308,24 @@ void Filter::Backward() {
       }
     }
   };
-  Eigen::VectorXd zs = filtered_s_[num_states - 1];
+  Eigen::VectorXd zs = filtered_s_[num_states - 1].col(0);
   store(num_states - 1, zs);
   Eigen::MatrixXd phi = Eigen::MatrixXd::Identity(dyn, dyn);
+  Eigen::LDLT<Eigen::MatrixXd> ldlt(dyn);
+  Eigen::VectorXd diff(dyn), gain(dyn), smoothed(dyn);
   for (int k = num_states - 2; k >= 0; --k) {
-    Eigen::VectorXd diff = zs - predicted_s_[k + 1];
+    diff = zs - predicted_s_[k + 1].col(0);
     WrapDyn(&diff);
     phi.topLeftCorner(n, n) = transition_[k + 1];
-    const Eigen::LDLT<Eigen::MatrixXd> ldlt(predicted_P_[k + 1]);
-    Eigen::VectorXd smoothed =
-        filtered_s_[k] + filtered_P_[k] * (phi.transpose() * ldlt.solve(diff));
-    if (!smoothed.allFinite()) smoothed = filtered_s_[k];
+    ldlt.compute(predicted_P_[k + 1]);
+    ldlt.solveInPlace(diff);
+    gain.noalias() = phi.transpose() * diff;
+    smoothed = filtered_s_[k].col(0);
+    smoothed.noalias() += filtered_P_[k] * gain;
+    if (!smoothed.allFinite()) smoothed = filtered_s_[k].col(0);
     WrapDyn(&smoothed);
     store(k, smoothed);
-    zs = smoothed;
+    zs.swap(smoothed);
   }
 }
 
