@@ -91,22 +91,49 @@ bool SlidingWindow::Impl::HoldNoise(Factor* f) {
     params[k] = f->blocks[k]->x.data();
   }
   held->SetNoiseReference(params.data());
+  f->r_valid = false;
   return true;
+}
+
+void SlidingWindow::Impl::CacheResidual(Factor* f, const double* r) {
+  f->r_cache.assign(r, r + f->cost->num_residuals());
+  f->x_cache.clear();
+  for (const Block* b : f->blocks) {
+    f->x_cache.insert(f->x_cache.end(), b->x.begin(), b->x.end());
+  }
+  f->r_valid = true;
+}
+
+const double* SlidingWindow::Impl::Residual(Factor* f) {
+  if (f->r_valid) {
+    // Still at the point it was evaluated at? (Compared value by value, so
+    // that no writer of a block's x has to remember to clear it.)
+    bool same = true;
+    size_t at = 0;
+    for (const Block* b : f->blocks) {
+      for (double v : b->x) same = same && v == f->x_cache[at++];
+    }
+    if (same) return f->r_cache.data();
+  }
+  params.resize(f->blocks.size());
+  for (size_t k = 0; k < f->blocks.size(); ++k) {
+    params[k] = f->blocks[k]->x.data();
+  }
+  residual.resize(f->cost->num_residuals());
+  f->r_valid = false;
+  if (!f->cost->Evaluate(params.data(), residual.data(), nullptr)) {
+    return nullptr;
+  }
+  CacheResidual(f, residual.data());
+  return f->r_cache.data();
 }
 
 double SlidingWindow::Impl::TotalCost() {
   double cost = 0.0;
   for (const auto& f : factors) {
-    const int m = f->cost->num_residuals();
-    params.resize(f->blocks.size());
-    for (size_t k = 0; k < f->blocks.size(); ++k) {
-      params[k] = f->blocks[k]->x.data();
-    }
-    residual.resize(m);
-    if (!f->cost->Evaluate(params.data(), residual.data(), nullptr)) {
-      return std::numeric_limits<double>::infinity();
-    }
-    cost += RobustCost(f->loss, m, residual.data());
+    const double* r = Residual(f.get());
+    if (r == nullptr) return std::numeric_limits<double>::infinity();
+    cost += RobustCost(f->loss, f->cost->num_residuals(), r);
   }
   return std::isfinite(cost) ? cost : std::numeric_limits<double>::infinity();
 }

@@ -122,6 +122,11 @@ struct Factor {
   // start state blocks[0].
   double start_t = kNoTime;
   Linearization lin;
+  // The residual last evaluated, at the blocks' values x_cache (in block
+  // order), with the noise then held; r_valid is cleared when the noise
+  // moves (Impl::Residual).
+  std::vector<double> r_cache, x_cache;
+  bool r_valid = false;
   // A LinearFactor: its linearisation is exact everywhere.
   bool linear() const {
     return kind != Kind::kMotion && kind != Kind::kMeasurement;
@@ -245,8 +250,14 @@ struct SlidingWindow::Impl {
   // False if it has no such noise.
   bool HoldNoise(Factor* f);
   // The window's cost at the current estimate (+infinity where a factor
-  // cannot be evaluated).
+  // cannot be evaluated), from each factor's cached residual where it is
+  // still at the current point.
   double TotalCost();
+  // The factor's residual at the current point, evaluated unless cached
+  // there; null where it cannot be evaluated.
+  const double* Residual(Factor* f);
+  // Records r as the factor's residual at its blocks' current values.
+  void CacheResidual(Factor* f, const double* r);
 
   Setup setup;
   WindowOptions options;

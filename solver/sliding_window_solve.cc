@@ -54,6 +54,7 @@ Status SlidingWindow::Impl::LinearizeFactor(Factor* f) {
   for (int i = 0; i < m; ++i) {
     if (!std::isfinite(residual[i])) return fault("a residual is not finite");
   }
+  CacheResidual(f, residual.data());
   for (const auto& j : lin.J) {
     for (double v : j) {
       if (!std::isfinite(v)) return fault("a Jacobian is not finite");
@@ -106,14 +107,9 @@ Status SlidingWindow::Impl::IsStale(Factor* f, bool* stale) {
   // A noise that depends on the state moves with it: the linearisation is
   // stale too when the noise at the current point changes the residual.
   if (HoldNoise(f)) any_held_noise = true;
-  params.resize(f->blocks.size());
-  for (size_t k = 0; k < f->blocks.size(); ++k) {
-    params[k] = f->blocks[k]->x.data();
-  }
-  residual.resize(m);
-  if (!f->cost->Evaluate(params.data(), residual.data(), nullptr)) {
-    return Fault(*f, "a cost could not be evaluated");
-  }
+  const double* r = Residual(f);
+  if (r == nullptr) return Fault(*f, "a cost could not be evaluated");
+  residual.assign(r, r + m);
   // What the linearisation predicts here: rhs + sum_k J_k dx_k.
   const bool robust = f->loss != nullptr;
   const auto& J = robust ? lin.raw_J : lin.J;
