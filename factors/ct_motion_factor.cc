@@ -115,11 +115,10 @@ CtMotionFactor::CtMotionFactor(double dt, double q_speed, double q_turn_rate,
     node_[k] = 0.5 * (x[k] + 1.0);
     weight_[k] = 0.5 * w[k];
   }
-  const UnitWeights& unit = Weights(node_);
   const double dt3 = dt * dt * dt;
-  speed_weight_ = q_speed * dt3 * unit.speed;
-  heading_weight_ = q_turn_rate * dt3 * dt * dt * unit.heading;
-  product_weight_ = q_speed * q_turn_rate * dt3 * dt3 * unit.product;
+  speed_scale_ = q_speed * dt3;
+  heading_scale_ = q_turn_rate * dt3 * dt * dt;
+  product_scale_ = q_speed * q_turn_rate * dt3 * dt3;
   speed_std_ = std::sqrt(q_speed * dt);
   Eigen::Matrix2d cov;
   cov << dt * dt * dt / 3.0, dt * dt / 2.0, dt * dt / 2.0, dt;
@@ -149,12 +148,24 @@ bool CtMotionFactor::PositionSqrtInformation(const double* xa, const double* xb,
     va[k] = node_v[k] * a[k];
     vb[k] = node_v[k] * b[k];
   }
-  const double c_aa = a.dot(speed_weight_ * a) + vb.dot(heading_weight_ * vb) +
-                      b.dot(product_weight_ * b);
-  const double c_al = a.dot(speed_weight_ * b) - vb.dot(heading_weight_ * va) -
-                      b.dot(product_weight_ * a);
-  const double c_ll = b.dot(speed_weight_ * b) + va.dot(heading_weight_ * va) +
-                      a.dot(product_weight_ * a);
+  // The unit interval's weights, shared by every factor, and this one's
+  // scales.
+  const UnitWeights& unit = Weights(node_);
+  const Eigen::Matrix<double, kNodes, 1> wu_a = unit.speed * a,
+                                         wu_b = unit.speed * b,
+                                         wh_va = unit.heading * va,
+                                         wh_vb = unit.heading * vb,
+                                         wp_a = unit.product * a,
+                                         wp_b = unit.product * b;
+  const double c_aa = speed_scale_ * a.dot(wu_a) +
+                      heading_scale_ * vb.dot(wh_vb) +
+                      product_scale_ * b.dot(wp_b);
+  const double c_al = speed_scale_ * a.dot(wu_b) -
+                      heading_scale_ * vb.dot(wh_va) -
+                      product_scale_ * b.dot(wp_a);
+  const double c_ll = speed_scale_ * b.dot(wu_b) +
+                      heading_scale_ * va.dot(wh_va) +
+                      product_scale_ * a.dot(wp_a);
   // The model-error floor: neither axis's variance below kMinAxisRatio of
   // the other's (at rest the exact lateral variance is ~1e-8 of the
   // along-track one, a factor 1e4 stiffer than any other in the graph).
@@ -175,13 +186,85 @@ bool CtMotionFactor::PositionSqrtInformation(const double* xa, const double* xb,
   return l->allFinite();
 }
 
+bool CtMotionFactor::Evaluate(const double* xa, const double* xb,
+                              double* residual, double* ja, double* jb) const {
+  Eigen::Matrix2d l = whitening_->sqrt_information;
+  if (!whitening_->held && !PositionSqrtInformation(xa, xb, &l)) return false;
+  const double dv = xb[2] - xa[2];
+  const double dphi = WrapAngle(xb[3] - xa[3] - xa[4] * dt_);
+  const double domega = xb[4] - xa[4];
+  const double phi_b = xa[3] + xa[4] * dt_ + dphi;
+  // dp, and its derivatives by v_a, v_b, phi_a, omega_a, phi_b, omega_b.
+  double dp[2] = {0.0, 0.0};
+  double d[6][2] = {};
+  for (int k = 0; k < kNodes; ++k) {
+    const double s = node_[k];
+    const double h00 = 2 * s * s * s - 3 * s * s + 1;
+    const double h10 = s * s * s - 2 * s * s + s;
+    const double h01 = -2 * s * s * s + 3 * s * s;
+    const double h11 = s * s * s - s * s;
+    const double v = xa[2] + dv * s;
+    const double phi =
+        h00 * xa[3] + (h10 * dt_) * xa[4] + h01 * phi_b + (h11 * dt_) * xb[4];
+    const double c = std::cos(phi), sn = std::sin(phi);
+    const double w = weight_[k] * dt_;
+    dp[0] += w * v * c;
+    dp[1] += w * v * sn;
+    if (ja == nullptr && jb == nullptr) continue;
+    const double wv = w * v;
+    const double by_phi[4] = {h00, h10 * dt_, h01, h11 * dt_};
+    d[0][0] += w * (1.0 - s) * c;
+    d[0][1] += w * (1.0 - s) * sn;
+    d[1][0] += w * s * c;
+    d[1][1] += w * s * sn;
+    for (int j = 0; j < 4; ++j) {
+      d[2 + j][0] -= wv * by_phi[j] * sn;
+      d[2 + j][1] += wv * by_phi[j] * c;
+    }
+  }
+  const double e1 = xb[0] - xa[0] - dp[0];
+  const double e2 = xb[1] - xa[1] - dp[1];
+  const Eigen::Matrix2d& t = turn_sqrt_info_;
+  residual[0] = l(0, 0) * e1 + l(0, 1) * e2;
+  residual[1] = l(1, 1) * e2;
+  residual[2] = dv * (1.0 / speed_std_);
+  residual[3] = t(0, 0) * dphi + t(0, 1) * domega;
+  residual[4] = t(1, 1) * domega;
+  // Row-major 5 x 5: de = -d dp for the speed, heading and turn rate
+  // columns, -+ I for the positions.
+  auto fill = [&](double* jac, double sign, int v_col, int phi_col,
+                  int omega_col) {
+    std::fill(jac, jac + 25, 0.0);
+    double de[5][2] = {{sign, 0.0},
+                       {0.0, sign},
+                       {-d[v_col][0], -d[v_col][1]},
+                       {-d[phi_col][0], -d[phi_col][1]},
+                       {-d[omega_col][0], -d[omega_col][1]}};
+    for (int c = 0; c < 5; ++c) {
+      jac[0 * 5 + c] = l(0, 0) * de[c][0] + l(0, 1) * de[c][1];
+      jac[1 * 5 + c] = l(1, 1) * de[c][1];
+    }
+    jac[2 * 5 + 2] = sign / speed_std_;
+  };
+  if (ja != nullptr) {
+    fill(ja, -1.0, 0, 2, 3);
+    ja[3 * 5 + 3] = -t(0, 0);
+    ja[3 * 5 + 4] = -t(0, 0) * dt_ - t(0, 1);
+    ja[4 * 5 + 4] = -t(1, 1);
+  }
+  if (jb != nullptr) {
+    fill(jb, 1.0, 1, 4, 5);
+    jb[3 * 5 + 3] = t(0, 0);
+    jb[3 * 5 + 4] = t(0, 1);
+    jb[4 * 5 + 4] = t(1, 1);
+  }
+  return true;
+}
+
 CtMotionCost::CtMotionCost(double dt, double q_speed, double q_turn_rate)
-    : whitening_(std::make_unique<CtMotionFactor::Whitening>()) {
-  auto* factor = new CtMotionFactor(dt, q_speed, q_turn_rate, whitening_.get());
-  factor_ = factor;
-  autodiff_ =
-      std::make_unique<ceres::AutoDiffCostFunction<CtMotionFactor, 5, 5, 5>>(
-          factor);
+    : whitening_(std::make_unique<CtMotionFactor::Whitening>()),
+      factor_(std::make_unique<CtMotionFactor>(dt, q_speed, q_turn_rate,
+                                               whitening_.get())) {
   set_num_residuals(5);
   mutable_parameter_block_sizes()->assign({5, 5});
 }

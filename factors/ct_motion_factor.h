@@ -64,7 +64,7 @@
 #include <memory>
 
 #include "Eigen/Core"
-#include "ceres/autodiff_cost_function.h"
+#include "ceres/cost_function.h"
 #include "factors/angles.h"
 #include "factors/state_dependent_noise.h"
 
@@ -78,7 +78,6 @@ class CtMotionFactor {
   // The smallest ratio of the position covariance's two axis variances
   // (a model-error floor, docs/factors.md).
   static constexpr double kMinAxisRatio = 1e-4;
-  using NodeMatrix = Eigen::Matrix<double, kNodes, kNodes>;
 
   // The position whitening, world axes: held (at a reference) or not.
   struct Whitening {
@@ -150,6 +149,22 @@ class CtMotionFactor {
     }
   }
 
+  // The residual of operator() and, where ja or jb is not null, its
+  // Jacobian with respect to x_a or x_b (row-major 5 x 5), in closed form:
+  // with u_k = [cos phi_k, sin phi_k], n_k = [-sin phi_k, cos phi_k] at the
+  // nodes s_k, weights w_k and the Hermite basis h00, h10, h01, h11 of
+  // phi_k = h00 phi_a + h10 dt omega_a + h01 phi_b + h11 dt omega_b,
+  //   d dp / d v_a     = sum_k w_k dt (1 - s_k) u_k,
+  //   d dp / d v_b     = sum_k w_k dt s_k u_k,
+  //   d dp / d phi_a   = sum_k w_k dt v_k h00 n_k    (h10 dt for omega_a,
+  //                                                  h01, h11 dt for b),
+  // and e_p = p_b - p_a - dp. The position whitening is a constant here,
+  // as in operator() (held, or taken at the point without its
+  // derivative). tests/motion_factor_test.cc checks it against automatic
+  // differentiation of operator().
+  bool Evaluate(const double* xa, const double* xb, double* residual,
+                double* ja, double* jb) const;
+
   // The upper-triangular L, L^T L = C^-1, of the position residual's
   // covariance C at the states xa, xb (world axes). False if C is not
   // positive definite there (a state that is not finite).
@@ -163,17 +178,19 @@ class CtMotionFactor {
   double weight_[kNodes];
   double dt_;
   double speed_std_;
-  // W_kl of the three terms of C, with their factors q_v dt^3,
-  // q_omega dt^5 and q_v q_omega dt^6.
-  NodeMatrix speed_weight_;
-  NodeMatrix heading_weight_;
-  NodeMatrix product_weight_;
+  // The factors of the unit interval's W_kl (shared by every factor, in
+  // ct_motion_factor.cc) in the three terms of C: q_v dt^3, q_omega dt^5
+  // and q_v q_omega dt^6.
+  double speed_scale_;
+  double heading_scale_;
+  double product_scale_;
   Eigen::Matrix2d turn_sqrt_info_;
   const Whitening* whitening_;
 };
 
-// The ct motion cost: the functor above with its whitening held at a
-// reference point (StateDependentNoise). Blocks: x_a, x_b.
+// The ct motion cost: the functor above, evaluated in closed form
+// (CtMotionFactor::Evaluate), with its whitening held at a reference point
+// (StateDependentNoise). Blocks: x_a, x_b.
 class CtMotionCost final : public ceres::CostFunction,
                            public StateDependentNoise {
  public:
@@ -181,7 +198,9 @@ class CtMotionCost final : public ceres::CostFunction,
 
   bool Evaluate(double const* const* parameters, double* residuals,
                 double** jacobians) const override {
-    return autodiff_->Evaluate(parameters, residuals, jacobians);
+    return factor_->Evaluate(parameters[0], parameters[1], residuals,
+                             jacobians != nullptr ? jacobians[0] : nullptr,
+                             jacobians != nullptr ? jacobians[1] : nullptr);
   }
   bool SetNoiseReference(double const* const* parameters) override;
 
@@ -189,8 +208,7 @@ class CtMotionCost final : public ceres::CostFunction,
 
  private:
   std::unique_ptr<CtMotionFactor::Whitening> whitening_;
-  const CtMotionFactor* factor_;  // owned by autodiff_
-  std::unique_ptr<ceres::CostFunction> autodiff_;
+  std::unique_ptr<CtMotionFactor> factor_;
 };
 
 }  // namespace fgs

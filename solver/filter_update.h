@@ -14,9 +14,9 @@
 // Starts: the prediction, and, where a row gives a position on its own
 // (gnss, a range-bearing inversion) that the prediction does not expect
 // (an innovation nu^T S^-1 nu above 3^2, with S = J P J^T + I whitened),
-// the prediction moved there; the
-// start that ends at the lower merit wins. A far-off prior then does not
-// decide which of the measurement's basins the filter falls into.
+// the prediction moved there; the start that ends at the lower merit wins.
+// A far-off prior then does not decide which of the measurement's basins
+// the filter falls into.
 //
 // Held back: a row is used only if its model is linear over the update's
 // posterior spread. With the posterior (s+, P+), L L^T the covariance of the

@@ -16,8 +16,8 @@
 namespace fgs {
 namespace {
 
-// One vector or matrix of a fixed size per state, in one array (a state's
-// own heap allocation each would cost more than its arithmetic).
+// One vector or matrix of a fixed size per state, in one array: one
+// allocation, not five per state.
 class PerState {
  public:
   void Resize(int states, int rows, int cols) {

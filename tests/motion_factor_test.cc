@@ -11,6 +11,7 @@
 // of the residual with the whitening held, and without a reference the
 // whitening is taken at the point of evaluation.
 
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <limits>
@@ -25,6 +26,7 @@
 #include "Eigen/Core"
 #include "Eigen/Eigenvalues"
 #include "Eigen/LU"
+#include "ceres/autodiff_cost_function.h"
 #include "ceres/cost_function.h"
 #include "factors/angles.h"
 #include "factors/ct_motion_factor.h"
@@ -225,6 +227,74 @@ TEST(CtMotionFactor, JacobianMatchesNumeric) {
       const std::vector<double> b = Perturb(xb, rng, 0.05);
       HoldAt(&cost, a, b);
       ExpectJacobiansMatchNumeric(cost, {a, b}, 2e-6, c.name + " perturbed");
+    }
+  }
+}
+
+// CtMotionCost evaluates the functor in closed form; automatic
+// differentiation of the functor's operator() is the reference, with the
+// whitening held and with it taken at the point of evaluation.
+TEST(CtMotionFactor, ClosedFormJacobianIsTheAutomaticOne) {
+  const std::vector<CtCase> cases = {
+      {"moving", {1.0, 2.0, 5.0, 0.3, 0.2}, 0.5},
+      {"heading near pi", {-3.0, 4.0, 4.0, kPi - 0.01, 0.1}, 0.5},
+      {"at rest", {5.0, 5.0, 0.0, -2.0, 0.0}, 0.2},
+      {"reversing", {0.0, 1.0, -1.5, 0.5, 0.3}, 0.4},
+      {"large turn rate", {2.0, -1.0, 10.0, 2.5, 3.0}, 0.5},
+      {"short interval", {2.0, -1.0, 10.0, 2.5, 0.4}, 1e-3},
+      {"long interval", {2.0, -1.0, 10.0, 2.5, 0.4}, 5.0},
+  };
+  std::mt19937 rng(17);
+  for (const CtCase& c : cases) {
+    for (bool held : {true, false}) {
+      CtMotionFactor::Whitening whitening;
+      // The reference: the cost's closed form; the check: the autodiff of
+      // the same functor, sharing the whitening.
+      CtMotionFactor closed(c.dt, 0.3, 0.02, &whitening);
+      ceres::AutoDiffCostFunction<CtMotionFactor, 5, 5, 5> autodiff(
+          new CtMotionFactor(c.dt, 0.3, 0.02, &whitening));
+      for (int trial = 0; trial < 4; ++trial) {
+        std::vector<double> a = c.xa, b = CtPropagate(c.xa, c.dt);
+        if (trial > 0) {
+          a = Perturb(a, rng, 0.3);
+          b = Perturb(b, rng, 0.3);
+        }
+        whitening.held = held;
+        if (held) {
+          ASSERT_TRUE(closed.PositionSqrtInformation(
+              a.data(), b.data(), &whitening.sqrt_information));
+          // Away from the reference, so that a held whitening that moved
+          // with the point would show.
+          a[0] += 0.1;
+          b[3] += 0.05;
+        }
+        const std::string what = c.name + (held ? ", held" : ", not held") +
+                                 ", trial " + std::to_string(trial);
+        double r[5], ja[25], jb[25], r_ad[5], ja_ad[25], jb_ad[25];
+        const double* x[] = {a.data(), b.data()};
+        double* j_ad[] = {ja_ad, jb_ad};
+        ASSERT_TRUE(closed.Evaluate(a.data(), b.data(), r, ja, jb)) << what;
+        ASSERT_TRUE(autodiff.Evaluate(x, r_ad, j_ad)) << what;
+        double scale = 1.0;
+        for (int i = 0; i < 25; ++i) {
+          scale = std::max({scale, std::abs(ja_ad[i]), std::abs(jb_ad[i])});
+        }
+        for (int i = 0; i < 5; ++i) {
+          EXPECT_NEAR(r[i], r_ad[i], 1e-12 * (1.0 + std::abs(r_ad[i])))
+              << what << ", residual " << i;
+        }
+        for (int i = 0; i < 25; ++i) {
+          EXPECT_NEAR(ja[i], ja_ad[i], 1e-12 * scale)
+              << what << ", d r" << i / 5 << " / d xa" << i % 5;
+          EXPECT_NEAR(jb[i], jb_ad[i], 1e-12 * scale)
+              << what << ", d r" << i / 5 << " / d xb" << i % 5;
+        }
+        // The residual alone is the same residual.
+        double r_only[5];
+        ASSERT_TRUE(
+            closed.Evaluate(a.data(), b.data(), r_only, nullptr, nullptr));
+        for (int i = 0; i < 5; ++i) EXPECT_EQ(r_only[i], r[i]) << what;
+      }
     }
   }
 }
