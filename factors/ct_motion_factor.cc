@@ -199,27 +199,24 @@ bool CtMotionFactor::Evaluate(const double* xa, const double* xb,
   double d[6][2] = {};
   for (int k = 0; k < kNodes; ++k) {
     const double s = node_[k];
-    const double h00 = 2 * s * s * s - 3 * s * s + 1;
-    const double h10 = s * s * s - 2 * s * s + s;
-    const double h01 = -2 * s * s * s + 3 * s * s;
-    const double h11 = s * s * s - s * s;
+    double h[4];
+    HeadingWeights(s, h);
     const double v = xa[2] + dv * s;
     const double phi =
-        h00 * xa[3] + (h10 * dt_) * xa[4] + h01 * phi_b + (h11 * dt_) * xb[4];
+        h[0] * xa[3] + h[1] * xa[4] + h[2] * phi_b + h[3] * xb[4];
     const double c = std::cos(phi), sn = std::sin(phi);
     const double w = weight_[k] * dt_;
     dp[0] += w * v * c;
     dp[1] += w * v * sn;
     if (ja == nullptr && jb == nullptr) continue;
     const double wv = w * v;
-    const double by_phi[4] = {h00, h10 * dt_, h01, h11 * dt_};
     d[0][0] += w * (1.0 - s) * c;
     d[0][1] += w * (1.0 - s) * sn;
     d[1][0] += w * s * c;
     d[1][1] += w * s * sn;
     for (int j = 0; j < 4; ++j) {
-      d[2 + j][0] -= wv * by_phi[j] * sn;
-      d[2 + j][1] += wv * by_phi[j] * c;
+      d[2 + j][0] -= wv * h[j] * sn;
+      d[2 + j][1] += wv * h[j] * c;
     }
   }
   const double e1 = xb[0] - xa[0] - dp[0];

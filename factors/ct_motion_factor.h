@@ -131,13 +131,11 @@ class CtMotionFactor {
     dp[1] = T(0.0);
     for (int k = 0; k < kNodes; ++k) {
       const double s = node_[k];  // fraction of the interval
-      const double h00 = 2 * s * s * s - 3 * s * s + 1;
-      const double h10 = s * s * s - 2 * s * s + s;
-      const double h01 = -2 * s * s * s + 3 * s * s;
-      const double h11 = s * s * s - s * s;
+      double h[4];
+      HeadingWeights(s, h);
       const T v = xa[2] + dv * T(s);
-      const T phi = T(h00) * xa[3] + T(h10 * dt_) * xa[4] + T(h01) * phi_b +
-                    T(h11 * dt_) * xb[4];
+      const T phi =
+          T(h[0]) * xa[3] + T(h[1]) * xa[4] + T(h[2]) * phi_b + T(h[3]) * xb[4];
       const T c = cos(phi), sn = sin(phi);
       dp[0] += T(weight_[k] * dt_) * v * c;
       dp[1] += T(weight_[k] * dt_) * v * sn;
@@ -172,6 +170,16 @@ class CtMotionFactor {
                                Eigen::Matrix2d* l) const;
 
   double dt() const { return dt_; }
+
+  // The mean heading at the fraction s of the interval, the cubic Hermite
+  // phi(s) = h[0] phi_a + h[1] omega_a + h[2] phi_b + h[3] omega_b:
+  // h = [h00(s), h10(s) dt, h01(s), h11(s) dt].
+  void HeadingWeights(double s, double* h) const {
+    h[0] = 2 * s * s * s - 3 * s * s + 1;
+    h[1] = (s * s * s - 2 * s * s + s) * dt_;
+    h[2] = -2 * s * s * s + 3 * s * s;
+    h[3] = (s * s * s - s * s) * dt_;
+  }
 
  private:
   double node_[kNodes];
