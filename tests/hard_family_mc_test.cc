@@ -342,9 +342,10 @@ TEST(HardFamilies, FarStartReachesTheOptimumFromItsOwnStart) {
 // --gtest_also_run_disabled_tests). The joint maximum over the states and
 // a speed sensor's scale is biased toward a larger scale (a Neyman-Scott
 // effect: a larger scale shrinks the velocity fluctuations the wheel
-// resolves, and with them the motion prior's cost); the fix is the
-// marginal likelihood's log det of the states' information, an open item
-// of the solver-core issue.
+// resolves, and with them the motion prior's cost). Under the scales'
+// marginal likelihood (SmootherOptions::scale_log_det) 3 of the 50 are
+// above 2 m and the NEES is 1.87: then only the optimum itself is that far
+// (docs/solver.md, "Scales"); it is not the default yet.
 TEST(HardFamilies, DISABLED_FarStartPositionRmseWithinTwoMetres) {
   ExpectRmse(Family("far_start"), 2.0);
 }
@@ -358,12 +359,9 @@ TEST(HardFamilies, OutageReachesTheOptimumFromItsOwnStart) {
 // max 1.28 m, all at the optimum, with their covariances predicting 0.75 to
 // 1.2 m: the outage's drift, not a solver fault).
 // DISABLED: fails today, and is kept to say so (run it with
-// --gtest_also_run_disabled_tests). The joint maximum over the states and
-// a speed sensor's scale is biased toward a larger scale (a Neyman-Scott
-// effect: a larger scale shrinks the velocity fluctuations the wheel
-// resolves, and with them the motion prior's cost); the fix is the
-// marginal likelihood's log det of the states' information, an open item
-// of the solver-core issue.
+// --gtest_also_run_disabled_tests). This family estimates no scale, and
+// its mean position NEES is 1.63: the four are the optimum itself, the
+// outage's drift, which no estimator removes.
 TEST(HardFamilies, DISABLED_OutagePositionRmseWithinOneMetre) {
   ExpectRmse(Family("outage"), 1.0);
 }
