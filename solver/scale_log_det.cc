@@ -263,7 +263,6 @@ void SetScaleLogDets(const ScaleLeverage& leverage, LeastSquares* problem) {
 }
 
 void DeactivateScaleLogDets(LeastSquares* problem) {
-  problem->ClearMeanCorrections();
   for (int i = 0; i < problem->num_residual_blocks(); ++i) {
     ResidualBlock& res = problem->residual(i);
     if (res.kind == ResidualKind::kScaleLogDet) res.active = false;

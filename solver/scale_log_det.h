@@ -69,8 +69,11 @@ ScaleLeverage ComputeScaleLeverage(const LeastSquares& problem,
 // scaled rows at their mean corrections.
 void SetScaleLogDets(const ScaleLeverage& leverage, LeastSquares* problem);
 
-// Deactivates them and drops the corrections (the fit report and the
-// reported cost leave them out).
+// Deactivates them, and keeps the rows' mean corrections: the reported
+// cost and the fit report judge the rows as the estimator fits them (a
+// scaled row's residual about its mean over the states' spread). Without
+// the corrections a row group that carries most of the states' leverage
+// reads far outside its chi-square range though it fits.
 void DeactivateScaleLogDets(LeastSquares* problem);
 
 }  // namespace fgs

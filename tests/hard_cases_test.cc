@@ -180,5 +180,30 @@ TEST(HardCases, PlazaLikeCalibrationCarriesToTheTestDrive) {
   EXPECT_LT(PositionRmse(r, test.truth), 0.6);
 }
 
+// Under the scales' marginal likelihood the scaled rows are fitted about
+// their mean over the states' spread (solver/scale_log_det.h); the fit
+// report must judge them so. far_start_22's 600 wheel rows carry most of
+// the states' leverage (dof 53): judged without the corrections they read
+// chi2/dof 3.9, far outside their range, though the model is the
+// simulator's.
+TEST(HardCase, MarginalScalesFitReportJudgesTheRowsItFits) {
+  const Case c = Load("far_start_22");
+  SmootherOptions options;
+  options.scale_log_det = true;
+  SmootherResult r;
+  const Status s = SmoothLog(c.setup, c.rows, c.dir + "/log.csv", options, &r);
+  ASSERT_TRUE(s.ok()) << s.message();
+  ASSERT_TRUE(r.converged);
+  bool found = false;
+  for (const FitGroup& g : r.fit.groups) {
+    if (g.robust) continue;
+    if (g.name == "wheel") found = true;
+    EXPECT_FALSE(g.outside) << g.name << ": chi2/dof " << g.normalized()
+                            << " outside [" << g.low << ", " << g.high << "]";
+  }
+  EXPECT_TRUE(found);
+  EXPECT_TRUE(r.fit.Warnings().empty());
+}
+
 }  // namespace
 }  // namespace fgs
