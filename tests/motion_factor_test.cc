@@ -201,8 +201,10 @@ void HoldAt(CtMotionCost* cost, const std::vector<double>& xa,
   ASSERT_TRUE(cost->SetNoiseReference(x));
 }
 
-TEST(CtMotionFactor, JacobianMatchesNumeric) {
-  const std::vector<CtCase> cases = {
+// Starts of the ct Jacobian checks: turning, near the wrap, at rest,
+// reversing, and short and long intervals.
+const std::vector<CtCase>& CtJacobianCases() {
+  static const std::vector<CtCase> cases = {
       {"moving", {1.0, 2.0, 5.0, 0.3, 0.2}, 0.5},
       {"heading near +pi", {-3.0, 4.0, 4.0, kPi - 0.01, 0.1}, 0.5},
       {"heading near -pi", {-3.0, 4.0, 4.0, -kPi + 0.01, -0.1}, 0.5},
@@ -213,8 +215,12 @@ TEST(CtMotionFactor, JacobianMatchesNumeric) {
       {"short interval", {2.0, -1.0, 10.0, 2.5, 0.4}, 1e-3},
       {"long interval", {2.0, -1.0, 10.0, 2.5, 0.4}, 5.0},
   };
+  return cases;
+}
+
+TEST(CtMotionFactor, JacobianMatchesNumeric) {
   std::mt19937 rng(5);
-  for (const CtCase& c : cases) {
+  for (const CtCase& c : CtJacobianCases()) {
     // The whitening held at the point itself (as the solver holds it at its
     // linearisation point), so that the differences see it constant.
     CtMotionCost cost(c.dt, 0.3, 0.02);
@@ -235,17 +241,8 @@ TEST(CtMotionFactor, JacobianMatchesNumeric) {
 // differentiation of the functor's operator() is the reference, with the
 // whitening held and with it taken at the point of evaluation.
 TEST(CtMotionFactor, ClosedFormJacobianIsTheAutomaticOne) {
-  const std::vector<CtCase> cases = {
-      {"moving", {1.0, 2.0, 5.0, 0.3, 0.2}, 0.5},
-      {"heading near pi", {-3.0, 4.0, 4.0, kPi - 0.01, 0.1}, 0.5},
-      {"at rest", {5.0, 5.0, 0.0, -2.0, 0.0}, 0.2},
-      {"reversing", {0.0, 1.0, -1.5, 0.5, 0.3}, 0.4},
-      {"large turn rate", {2.0, -1.0, 10.0, 2.5, 3.0}, 0.5},
-      {"short interval", {2.0, -1.0, 10.0, 2.5, 0.4}, 1e-3},
-      {"long interval", {2.0, -1.0, 10.0, 2.5, 0.4}, 5.0},
-  };
   std::mt19937 rng(17);
-  for (const CtCase& c : cases) {
+  for (const CtCase& c : CtJacobianCases()) {
     for (bool held : {true, false}) {
       CtMotionFactor::Whitening whitening;
       // The reference: the cost's closed form; the check: the autodiff of
