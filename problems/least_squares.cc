@@ -79,6 +79,16 @@ void LeastSquares::Reserve(int parameter_blocks, int residual_blocks,
                          : static_cast<size_t>(residual_blocks) * 2);
 }
 
+std::unique_ptr<LeastSquares> LeastSquares::PartAgainst(int count) const {
+  CHECK_LE(count, num_parameter_blocks());
+  auto part = std::make_unique<LeastSquares>();
+  for (int b = 0; b < count; ++b) {
+    part->AddParameterBlock(parameters_[b].data, parameters_[b].size,
+                            parameters_[b]);
+  }
+  return part;
+}
+
 void LeastSquares::Append(LeastSquares* part, int first_own, int* block_offset,
                           int* residual_offset) {
   CHECK(part != this);

@@ -92,6 +92,11 @@ class LeastSquares {
     return static_cast<int64_t>(block_list_.size());
   }
 
+  // A new, empty problem whose first `count` blocks stand for this one's
+  // (the same values and descriptions): a part to build on its own against
+  // them, and then Append.
+  std::unique_ptr<LeastSquares> PartAgainst(int count) const;
+
   // Moves part's blocks from first_own on, and every residual, losses and
   // names (its sources' files and rows' lines) to the end of this problem,
   // and leaves part empty. part's blocks below first_own stand for this

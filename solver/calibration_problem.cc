@@ -111,11 +111,7 @@ Status JointProblem::Build(const Setup& setup,
   std::vector<Status> statuses(logs.size());
   ParallelFor(num_threads, static_cast<int>(logs.size()), [&](int i) {
     const CalibrationLog& log = logs[i];
-    auto part = std::make_unique<LeastSquares>();
-    for (int b = 0; b < num_shared; ++b) {
-      const ParameterBlock& shared = problem_.parameter(b);
-      part->AddParameterBlock(shared.data, shared.size, shared);
-    }
+    std::unique_ptr<LeastSquares> part = problem_.PartAgainst(num_shared);
     FactorGraphOptions o;
     o.problem = part.get();
     o.shared = &shared_;

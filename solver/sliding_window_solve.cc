@@ -107,9 +107,8 @@ Status SlidingWindow::Impl::IsStale(Factor* f, bool* stale) {
   // A noise that depends on the state moves with it: the linearisation is
   // stale too when the noise at the current point changes the residual.
   if (HoldNoise(f)) any_held_noise = true;
-  const double* r = Residual(f);
+  const double* r = Residual(f);  // f's cache, valid until f is evaluated
   if (r == nullptr) return Fault(*f, "a cost could not be evaluated");
-  residual.assign(r, r + m);
   // What the linearisation predicts here: rhs + sum_k J_k dx_k.
   const bool robust = f->loss != nullptr;
   const auto& J = robust ? lin.raw_J : lin.J;
@@ -126,11 +125,9 @@ Status SlidingWindow::Impl::IsStale(Factor* f, bool* stale) {
   }
   double err = 0.0, sq = 0.0;
   for (int i = 0; i < m; ++i) {
-    if (!std::isfinite(residual[i])) {
-      return Fault(*f, "a residual is not finite");
-    }
-    err += (residual[i] - predicted[i]) * (residual[i] - predicted[i]);
-    sq += residual[i] * residual[i];
+    if (!std::isfinite(r[i])) return Fault(*f, "a residual is not finite");
+    err += (r[i] - predicted[i]) * (r[i] - predicted[i]);
+    sq += r[i] * r[i];
   }
   const double tol = options.linearization_tolerance;
   *stale = err > tol * tol;

@@ -182,11 +182,7 @@ TEST(FactorGraph, GraphsBuiltApartAndMovedInAreTheGraphsBuiltInto) {
   const int num_shared = b.num_parameter_blocks();
   std::vector<std::unique_ptr<FactorGraph>> graphs_b;
   for (int i = 0; i < 2; ++i) {
-    auto part = std::make_unique<LeastSquares>();
-    for (int k = 0; k < num_shared; ++k) {
-      part->AddParameterBlock(b.parameter(k).data, b.parameter(k).size,
-                              b.parameter(k));
-    }
+    std::unique_ptr<LeastSquares> part = b.PartAgainst(num_shared);
     FactorGraphOptions o;
     o.problem = part.get();
     o.shared = &shared_b;
