@@ -17,10 +17,20 @@ std::string Num(double v) {
   return buf;
 }
 
-// One stage: the core from the current values (after Ceres, with it).
+// The first stage ends where the remaining Gauss-Newton step is at most one
+// posterior standard deviation (Newton decrement <= 1: under half a unit of
+// cost left to gain). It only gives the joint stage its start; solved to
+// the core's full tolerance, a calibration held where it does not fit (a
+// speed offset at 0 that should be 0.2 m/s, with the vehicle parked) leaves
+// a flat valley that the steps creep along for hundreds of iterations.
+constexpr double kStatesSettled = 1.0;
+
+// One stage: the core from the current values (after Ceres, with it);
+// decrement_tolerance > 0 replaces the core's convergence tolerance.
 Status Stage(LeastSquares* problem, const std::vector<int>& blocks,
-             const std::string& name, const StagedSolveOptions& options,
-             StagedSolveResult* result, std::unique_ptr<BlockQr>* qr) {
+             const std::string& name, double decrement_tolerance,
+             const StagedSolveOptions& options, StagedSolveResult* result,
+             std::unique_ptr<BlockQr>* qr) {
   const Ordering ordering(*problem, blocks, options.num_threads,
                           options.exchange);
   int ceres_iterations = 0;
@@ -43,6 +53,7 @@ Status Stage(LeastSquares* problem, const std::vector<int>& blocks,
   }
   TrustRegionOptions to;
   to.max_iterations = options.max_iterations;
+  if (decrement_tolerance > 0.0) to.decrement_tolerance = decrement_tolerance;
   if (options.progress != nullptr && options.progress->enabled()) {
     Progress* progress = options.progress;
     const double start = progress->elapsed();
@@ -112,10 +123,11 @@ Status SolveInStages(LeastSquares* problem, const std::vector<int>& first,
   result->initial_cost = cost;
   std::unique_ptr<BlockQr> qr;
   if (!first.empty() && first.size() != all.size()) {
-    FGS_RETURN_IF_ERROR(
-        Stage(problem, first, "solving the states", options, result, &qr));
+    FGS_RETURN_IF_ERROR(Stage(problem, first, "solving the states",
+                              kStatesSettled, options, result, &qr));
   }
-  FGS_RETURN_IF_ERROR(Stage(problem, all, "solving", options, result, &qr));
+  FGS_RETURN_IF_ERROR(
+      Stage(problem, all, "solving", 0.0, options, result, &qr));
   if (!options.compute_covariances) return Status::Ok();
   FGS_RETURN_IF_ERROR(Covariances(problem, ordering, result, &qr));
   // The scales' marginal-likelihood terms (scale_log_det.h), their
@@ -135,7 +147,8 @@ Status SolveInStages(LeastSquares* problem, const std::vector<int>& first,
     SetScaleLogDets(now, problem);
     held = now;
     qr.reset();
-    FGS_RETURN_IF_ERROR(Stage(problem, all, "solving", options, result, &qr));
+    FGS_RETURN_IF_ERROR(
+        Stage(problem, all, "solving", 0.0, options, result, &qr));
     FGS_RETURN_IF_ERROR(Covariances(problem, ordering, result, &qr));
   }
   if (!held.scale_blocks.empty()) {

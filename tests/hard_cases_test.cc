@@ -205,5 +205,20 @@ TEST(HardCase, MarginalScalesFitReportJudgesTheRowsItFits) {
   EXPECT_TRUE(r.fit.Warnings().empty());
 }
 
+// The first stage (the states, with the calibration held at its prior)
+// only gives the joint stage its start (solve_stages.cc). With far_start_22's
+// wheel offset held at 0 against a true 0.2 m/s, the parked stretches leave
+// a flat valley; solved there to the core's full tolerance the first stage
+// alone took 199 of the solve's 218 iterations, and reached the same
+// optimum as now in 66.
+TEST(HardCase, StatesStageStopsOnceSettledAndTheJointStageConverges) {
+  const Case c = Load("far_start_22");
+  SmootherResult r;
+  const Status s = SmoothLog(c.setup, c.rows, c.dir + "/log.csv", {}, &r);
+  ASSERT_TRUE(s.ok()) << s.message();
+  ASSERT_TRUE(r.converged) << r.message;
+  EXPECT_LT(r.iterations, 120);
+}
+
 }  // namespace
 }  // namespace fgs
