@@ -211,6 +211,9 @@ Status SmoothLog(const Setup& setup, const std::vector<Measurement>& rows,
       CheckDeterminedByData(*graph.problem, ordering, solved.covariances)));
   result->fit =
       MakeFitReport(*graph.problem, ordering, solved.factorization.get());
+  // The factorisation (the Jacobian, R and the selected inverse: most of
+  // the solve's memory) is done with; free it before the result is made.
+  solved.factorization.reset();
   CollectResult(rows, graph, ordering,
                 options.compute_covariances ? solved.covariances
                                             : std::vector<Eigen::MatrixXd>(),

@@ -92,8 +92,8 @@ BlockQr::BlockQr(std::vector<int> block_sizes, BlockPartition partition)
 }
 
 void BlockQr::Reserve(size_t num_groups, size_t num_doubles, int p) {
-  // Factorising adds about one group per block; their values go in made,
-  // which the first factorisation reserves (Restart).
+  // Factorising adds about one group per block (their values go in made,
+  // reused: NewGroup).
   Part& part = parts_[p];
   const size_t blocks = static_cast<size_t>(part.end - part.begin);
   part.groups.reserve(num_groups + blocks);
@@ -107,6 +107,7 @@ void BlockQr::Clear() {
     part.group_blocks.clear();
     part.data.clear();
     part.made.clear();
+    part.made_pending = 0;
     part.entries.clear();
     part.r_data.clear();
     part.has_input_marks = false;
@@ -157,15 +158,16 @@ void BlockQr::Restart(Part* part) {
     part->input_groups = part->groups.size();
     part->input_group_blocks = part->group_blocks.size();
     part->has_input_marks = true;
-    // Eliminating carries on, and leaves in R, at most about as many values
-    // as came in (so they are seldom regrown and copied).
-    part->made.reserve(part->data.size());
+    // Eliminating leaves in R at most about as many values as came in (so
+    // they are seldom regrown and copied). made is reused from its start
+    // whenever no made group is pending (NewGroup), and so stays small.
     part->r_data.reserve(part->data.size());
     return;
   }
   part->groups.resize(part->input_groups);
   part->group_blocks.resize(part->input_group_blocks);
   part->made.clear();
+  part->made_pending = 0;
   std::fill(head_.begin() + part->begin, head_.begin() + part->end, -1);
   std::fill(tail_.begin() + part->begin, tail_.begin() + part->end, -1);
   for (size_t g = 0; g < part->groups.size(); ++g) {
@@ -184,6 +186,10 @@ int BlockQr::NewGroup(Part* part, const int* blocks, int num_blocks, int rows,
   part->group_blocks.insert(part->group_blocks.end(), blocks,
                             blocks + num_blocks);
   g.made = made;
+  if (made) {
+    if (part->made_pending == 0) part->made.clear();
+    ++part->made_pending;
+  }
   std::vector<double>& values = made ? part->made : part->data;
   g.data_at = values.size();
   values.resize(values.size() + static_cast<size_t>(rows) * (width + 1), 0.0);
@@ -350,6 +356,7 @@ bool BlockQr::Eliminate(Part* part, const double* damping, int* bad_block,
       }
       std::copy_n(d + static_cast<size_t>(group.width) * m, m, &at(row, width));
       row += m;
+      if (group.made) --part->made_pending;
     }
     head_[j] = tail_[j] = -1;
     norms.resize(sj);

@@ -193,6 +193,11 @@ class BlockQr {
     // Reserve) and a factorisation never copies the rows added to grow.
     std::vector<double> data;
     std::vector<double> made;
+    // The made groups not yet eliminated (or passed on to the tail). When
+    // none is, the next one is written at the start of made again: in time
+    // order each made group is eliminated at the next block, so made holds
+    // one group at a time instead of one per block.
+    int made_pending = 0;
     std::vector<Entry> entries;
     std::vector<double> r_data;
     // The groups and values the rows added occupy (the rest a factorisation
