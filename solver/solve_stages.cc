@@ -21,8 +21,8 @@ std::string Num(double v) {
 // posterior standard deviation (Newton decrement <= 1: under half a unit of
 // cost left to gain). It only gives the joint stage its start; solved to
 // the core's full tolerance, a calibration held where it does not fit (a
-// speed offset at 0 that should be 0.2 m/s, with the vehicle parked) leaves
-// a flat valley that the steps creep along for hundreds of iterations.
+// speed offset held at 0 while the vehicle is parked) can leave a flat
+// valley that the steps creep along (docs/solver.md, "Two stages").
 constexpr double kStatesSettled = 1.0;
 
 // One stage: the core from the current values (after Ceres, with it);

@@ -207,10 +207,9 @@ TEST(HardCase, MarginalScalesFitReportJudgesTheRowsItFits) {
 
 // The first stage (the states, with the calibration held at its prior)
 // only gives the joint stage its start (solve_stages.cc). With far_start_22's
-// wheel offset held at 0 against a true 0.2 m/s, the parked stretches leave
-// a flat valley; solved there to the core's full tolerance the first stage
-// alone took 199 of the solve's 218 iterations, and reached the same
-// optimum as now in 66.
+// wheel offset held at 0, far from its true value, the parked stretches
+// leave a flat valley; solved there to the core's full tolerance, the first
+// stage alone took well over this bound (docs/solver.md, "Two stages").
 TEST(HardCase, StatesStageStopsOnceSettledAndTheJointStageConverges) {
   const Case c = Load("far_start_22");
   SmootherResult r;
