@@ -17,6 +17,11 @@ DEFINE_string(setup, "",
 DEFINE_double(duration, 0.0,
               "seconds to simulate after the prior's time (> 0)");
 DEFINE_uint64(seed, 1, "random seed");
+DEFINE_double(reversion_time, 0.0,
+              "seconds; > 0: the speed and turn rate (cv: the velocity) "
+              "revert to the prior's mean with this time constant, so that "
+              "a long drive stays bounded (the estimators still assume the "
+              "random walk); 0: the motion model's random walk itself");
 DEFINE_string(log, "", "output: the measurement log (CSV)");
 DEFINE_string(truth, "", "output: the true state at every state time (CSV)");
 DEFINE_string(truth_biases, "",
@@ -32,7 +37,8 @@ int main(int argc, char** argv) {
       "is its `true_value` if the setup gives one (the estimators ignore "
       "it), else a held `value`, else a draw from its prior, else 0.\n"
       "usage: fgs_simulate --setup=setup.yaml --duration=60 --seed=1 "
-      "--log=log.csv --truth=truth.csv [--truth_biases=biases.csv]",
+      "--log=log.csv --truth=truth.csv [--truth_biases=biases.csv] "
+      "[--reversion_time=120]",
       &argc, &argv);
   using fgs::Fail;
   fgs::Status s = fgs::NoPositionalArguments(argc, argv);
@@ -50,6 +56,10 @@ int main(int argc, char** argv) {
   if (!(FLAGS_duration > 0.0) || FLAGS_duration > 1e6) {
     return Fail(fgs::Status::Error("--duration must be in (0, 1e6] seconds"));
   }
+  if (!(FLAGS_reversion_time >= 0.0) || !std::isfinite(FLAGS_reversion_time)) {
+    return Fail(fgs::Status::Error(
+        "--reversion_time must be 0 (none) or a positive number of seconds"));
+  }
   fgs::Setup setup;
   if (s = fgs::LoadSetup(FLAGS_setup, &setup); !s.ok()) return Fail(s);
   // Bound the memory: at most 5e7 rows in all (a few GB), not per sensor.
@@ -64,7 +74,10 @@ int main(int argc, char** argv) {
             " rows, more than 5e7: lower the rates or the duration"));
   }
   fgs::Simulation sim;
-  if (s = fgs::Simulate(setup, FLAGS_duration, FLAGS_seed, &sim); !s.ok())
+  fgs::SimulationOptions options;
+  options.reversion_time = FLAGS_reversion_time;
+  if (s = fgs::Simulate(setup, FLAGS_duration, FLAGS_seed, options, &sim);
+      !s.ok())
     return Fail(s);
   if (sim.rows.empty()) {
     return Fail(fgs::Status::Error(

@@ -12,6 +12,10 @@
 //   workload 2  ct: data/turn's setup (yaw rate   baseline: the EKF + RTS
 //               with a random-walk bias at 10 Hz,   pass (InitializeStates;
 //               speed at 5 Hz, gnss at 1 Hz)        the graph built untimed)
+//               simulated with a reversion time of 120 s (problems/
+//               simulator.h): the speed and turn rate stay a vehicle's at
+//               every length (the random walk's turn rate wanders to 18
+//               rad/s over 10^5 s; docs/performance.md)
 //
 //   BM_Scaling/workload:W/log10_states:E/covariances:C
 //
@@ -66,6 +70,8 @@ struct Log {
   std::vector<Measurement> rows;
 };
 
+constexpr double kCtReversionTime = 120.0;  // seconds
+
 // The log of a workload with about `states` states, simulated once.
 const Log& CachedLog(int workload, int states) {
   static std::map<std::pair<int, int>, Log>* cache =
@@ -82,8 +88,10 @@ const Log& CachedLog(int workload, int states) {
   } else {
     log.setup = LoadBenchSetup(workload == 0 ? "cv_gnss" : "cv_gnss_radar");
   }
+  SimulationOptions options;
+  if (workload == 2) options.reversion_time = kCtReversionTime;
   Simulation sim;
-  if (s.ok()) s = Simulate(log.setup, duration, 7, &sim);
+  if (s.ok()) s = Simulate(log.setup, duration, 7, options, &sim);
   if (!s.ok()) std::fprintf(stderr, "scaling_bench: %s\n", s.message().c_str());
   log.rows = std::move(sim.rows);
   return cache->emplace(std::make_pair(workload, states), std::move(log))

@@ -38,7 +38,10 @@ MotionModelInfo Entry(int index) {
   info.dim = State::kDim;
   info.has_heading = State::kHasHeading;
   info.share_nearby_rows = State::kShareNearbyRows;
-  for (int i = 0; i < State::kDim; ++i) info.is_angle[i] = State::kIsAngle[i];
+  for (int i = 0; i < State::kDim; ++i) {
+    info.is_angle[i] = State::kIsAngle[i];
+    info.is_driven[i] = State::kIsDriven[i];
+  }
   for (const char* name : State::kNoiseNames) info.noise_names.push_back(name);
   info.create_cost = &State::CreateMotionCost;
   info.propagate = &Propagate<State>;

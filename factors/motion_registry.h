@@ -31,6 +31,7 @@ struct MotionModelInfo {
   bool has_heading = false;
   bool share_nearby_rows = false;
   bool is_angle[kMaxStateDim] = {};
+  bool is_driven[kMaxStateDim] = {};     // a random walk of the process noise
   std::vector<std::string> noise_names;  // the setup's `motion:` keys
 
   // The motion factor between states dt > 0 apart; the caller owns it.

@@ -27,6 +27,10 @@
 //                                           turn rate over dt (0: not a
 //                                           quantity of this state)
 //   SimulateStep(noise, h, draw, x)         one exact step of the process
+//   kIsDriven[i]                            component i is a random walk of
+//                                           the process noise (the
+//                                           simulator's --reversion_time
+//                                           pulls these to the prior's mean)
 // and its motion factor (cv_motion_factor.h, ct_motion_factor.h), made by
 // CreateMotionCost. Every state begins with the position [p1 p2].
 
@@ -61,6 +65,7 @@ struct CvState {
   static constexpr bool kShareNearbyRows = false;
   static constexpr bool kHasHeading = false;
   static constexpr bool kIsAngle[kDim] = {false, false, false, false};
+  static constexpr bool kIsDriven[kDim] = {false, false, true, true};
   static constexpr int kNumNoise = 1;
   static constexpr const char* kNoiseNames[kNumNoise] = {"q"};
 
@@ -122,6 +127,7 @@ struct CtState {
   static constexpr bool kShareNearbyRows = true;
   static constexpr bool kHasHeading = true;
   static constexpr bool kIsAngle[kDim] = {false, false, false, true, false};
+  static constexpr bool kIsDriven[kDim] = {false, false, true, false, true};
   static constexpr int kNumNoise = 2;
   static constexpr const char* kNoiseNames[kNumNoise] = {"q_speed",
                                                          "q_turn_rate"};

@@ -32,11 +32,22 @@ struct Truth {
   double distance = 0.0;  // integral of the speed
 };
 
-void Step(const Setup& setup, double h, Gaussian* g, Truth* s) {
+// One step of the process; with reversion > 0 (exp(-h / reversion_time))
+// the driven components then move that share of their way back to the
+// prior's mean.
+void Step(const Setup& setup, double h, double reversion, Gaussian* g,
+          Truth* s) {
   const MotionModelInfo& motion = *setup.motion;
   const double speed_a = motion.speed(s->x.data());
   motion.simulate_step(
       setup.motion_noise.data(), h, [g]() { return g->Next(); }, s->x.data());
+  if (reversion > 0.0) {
+    for (int i = 0; i < motion.dim; ++i) {
+      if (!motion.is_driven[i]) continue;
+      const double mean = setup.prior_mean[i];
+      s->x[i] = mean + (s->x[i] - mean) * reversion;
+    }
+  }
   s->distance += 0.5 * h * (speed_a + motion.speed(s->x.data()));
 }
 
@@ -52,8 +63,18 @@ Eigen::VectorXd Wrapped(const MotionModelInfo& motion, Eigen::VectorXd x) {
 
 Status Simulate(const Setup& setup, double duration, uint64_t seed,
                 Simulation* sim) {
+  return Simulate(setup, duration, seed, SimulationOptions(), sim);
+}
+
+Status Simulate(const Setup& setup, double duration, uint64_t seed,
+                const SimulationOptions& options, Simulation* sim) {
   if (!(duration > 0.0) || !std::isfinite(duration)) {
     return Status::Error("the duration must be a positive number of seconds");
+  }
+  if (!(options.reversion_time >= 0.0) ||
+      !std::isfinite(options.reversion_time)) {
+    return Status::Error(
+        "the reversion time must be 0 (none) or a positive number of seconds");
   }
   *sim = Simulation();
   Gaussian g(seed);
@@ -110,7 +131,10 @@ Status Simulate(const Setup& setup, double duration, uint64_t seed,
     if (te > t) {
       const int steps = static_cast<int>(std::ceil((te - t) / kMaxStep));
       const double h = (te - t) / steps;
-      for (int i = 0; i < steps; ++i) Step(setup, h, &g, &truth);
+      const double reversion = options.reversion_time > 0.0
+                                   ? std::exp(-h / options.reversion_time)
+                                   : 0.0;
+      for (int i = 0; i < steps; ++i) Step(setup, h, reversion, &g, &truth);
       t = te;
       sim->t.push_back(t);
       sim->x.push_back(Wrapped(motion, truth.x));

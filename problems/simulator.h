@@ -13,6 +13,14 @@
 //   zero. A random-walk bias walks from it with its Q. Integrated types measure
 //   the true integral over the interval since the sensor's previous row (the
 //   prior's time for the first).
+// - With a reversion time tau (SimulationOptions), the components the
+//   process noise drives (cv's velocity, ct's speed and turn rate) revert
+//   to the prior's mean: after each step of h, x_i <- m_i + (x_i - m_i)
+//   exp(-h / tau), an Ornstein-Uhlenbeck process of stationary variance
+//   q tau / 2. The estimators still assume the random walk; over a step the
+//   difference, h / tau of the deviation, is far below the step's noise,
+//   and a long drive stays a drive (a random walk's turn rate wanders
+//   without bound: sqrt(q_turn_rate T)).
 
 #ifndef FGS_PROBLEMS_SIMULATOR_H_
 #define FGS_PROBLEMS_SIMULATOR_H_
@@ -44,8 +52,14 @@ struct Simulation {
   std::vector<ParameterEstimate> true_parameters;
 };
 
+struct SimulationOptions {
+  double reversion_time = 0.0;  // seconds; 0: the random walk itself
+};
+
 Status Simulate(const Setup& setup, double duration, uint64_t seed,
                 Simulation* sim);
+Status Simulate(const Setup& setup, double duration, uint64_t seed,
+                const SimulationOptions& options, Simulation* sim);
 
 }  // namespace fgs
 

@@ -449,6 +449,12 @@ std::vector<BadInput> Cases() {
                        si + " --duration=1e9", "--duration must be", sim_out));
   c.push_back(FlagCase("SimulateDurationNotANumber", "fgs_simulate",
                        si + " --duration=ten", "illegal value 'ten'", sim_out));
+  c.push_back(FlagCase("SimulateNegativeReversionTime", "fgs_simulate",
+                       si + " --reversion_time=-5", "--reversion_time must be",
+                       sim_out));
+  c.push_back(FlagCase("SimulateNanReversionTime", "fgs_simulate",
+                       si + " --reversion_time=nan", "--reversion_time must be",
+                       sim_out));
   c.push_back(FlagCase("SimulateNegativeSeed", "fgs_simulate",
                        si + " --seed=-1", "illegal value", sim_out));
   c.push_back(FlagCase("SimulateMissingTruth", "fgs_simulate",

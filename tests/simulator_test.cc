@@ -132,5 +132,71 @@ TEST(SimulatorTruth, ImpossibleTrueScaleIsAnErrorWithItsLine) {
       << s.message();
 }
 
+// The speed and turn rate over a long ct drive (q_speed 0.1, q_turn_rate
+// 0.01): their mean and variance over the truth's rows.
+struct Moments {
+  double mean_v = 0.0, var_v = 0.0, mean_w = 0.0, var_w = 0.0;
+};
+Moments DrivenMoments(const Simulation& sim) {
+  Moments m;
+  const double n = static_cast<double>(sim.x.size());
+  for (const Eigen::VectorXd& x : sim.x) {
+    m.mean_v += x[2] / n;
+    m.mean_w += x[4] / n;
+  }
+  for (const Eigen::VectorXd& x : sim.x) {
+    m.var_v += (x[2] - m.mean_v) * (x[2] - m.mean_v) / n;
+    m.var_w += (x[4] - m.mean_w) * (x[4] - m.mean_w) / n;
+  }
+  return m;
+}
+
+// With a reversion time tau the driven components are an Ornstein-Uhlenbeck
+// process about the prior's mean (5 m/s, 0 rad/s): stationary variance
+// q tau / 2. Over 400 tau the time averages are within a few percent of it
+// (the tolerances are about 5 standard errors); a reversion that pulled the
+// wrong component, toward the wrong mean or at the wrong rate fails.
+TEST(SimulatorReversion, DrivenComponentsAreStationaryAboutThePriorMean) {
+  const fgs::Setup setup = Parse(kSetup);
+  SimulationOptions options;
+  options.reversion_time = 10.0;
+  Simulation sim;
+  ASSERT_TRUE(Simulate(setup, 4000.0, 3, options, &sim).ok());
+  const Moments m = DrivenMoments(sim);
+  EXPECT_NEAR(m.mean_v, 5.0, 0.25);
+  EXPECT_NEAR(m.mean_w, 0.0, 0.08);
+  EXPECT_NEAR(m.var_v, 0.1 * 10.0 / 2.0, 0.15);
+  EXPECT_NEAR(m.var_w, 0.01 * 10.0 / 2.0, 0.015);
+}
+
+// Without it the truth is the motion model's own random walk: over the
+// same 4000 s the turn rate's spread is that of a walk, sqrt(q T) =
+// 6.3 rad/s at the end, far beyond the reverting process's 0.22.
+TEST(SimulatorReversion, NoneByDefaultLeavesTheRandomWalk) {
+  const fgs::Setup setup = Parse(kSetup);
+  Simulation walk, reverting;
+  ASSERT_TRUE(Simulate(setup, 4000.0, 3, &walk).ok());
+  SimulationOptions options;
+  options.reversion_time = 10.0;
+  ASSERT_TRUE(Simulate(setup, 4000.0, 3, options, &reverting).ok());
+  EXPECT_GT(DrivenMoments(walk).var_w, 20.0 * DrivenMoments(reverting).var_w);
+  // The same draws: the first step's state differs only by the pull.
+  ASSERT_GT(walk.x.size(), 1u);
+  EXPECT_NEAR(walk.x[1][0], reverting.x[1][0], 1e-2);
+}
+
+TEST(SimulatorReversion, NegativeOrNotFiniteIsAnError) {
+  const fgs::Setup setup = Parse(kSetup);
+  Simulation sim;
+  for (double tau : {-1.0, std::nan("")}) {
+    SimulationOptions options;
+    options.reversion_time = tau;
+    const Status s = Simulate(setup, 10.0, 1, options, &sim);
+    ASSERT_FALSE(s.ok());
+    EXPECT_NE(s.message().find("reversion time"), std::string::npos)
+        << s.message();
+  }
+}
+
 }  // namespace
 }  // namespace fgs
