@@ -1,11 +1,11 @@
 // The heap of the batch programs (fgs_smooth, fgs_calibrate): fresh memory
 // is what their runs pay for beyond the arithmetic.
 //
-// A calibration of 20 logs of 10^4 states touches over half a gigabyte of
-// heap. Each fresh page is a page fault, about 5 us on the 2-core virtual
-// machine (whose host also takes back the memory a process frees), and the
-// threads of --threads=2 queue on the process's page table. Two settings
-// cut that (docs/performance.md, "Fresh memory"):
+// A calibration of many logs touches a lot of fresh heap. Each fresh page
+// is a page fault, which on a virtual machine (whose host may also take
+// back the memory a process frees) is dear, and the threads of --threads=2
+// queue on the process's page table. Two settings cut that (the figures:
+// docs/performance.md, "Fresh memory"):
 // - Huge pages. glibc's malloc asks for transparent huge pages when the
 //   tunable glibc.malloc.hugetlb=1 is set, but it reads its tunables only
 //   when the program starts. So where the kernel gives huge pages on

@@ -5,9 +5,9 @@
 // information H_xx(k) grows as (1 + k)^2 in the rows' part. The joint
 // maximum over the states and k is then biased toward a larger k (a
 // Neyman-Scott effect: a larger scale shrinks the velocity fluctuations
-// the rows resolve, and with them the motion prior's cost; over 40
-// far_start logs the wheel scale came out 2.5 standard deviations high on
-// average). The states' marginal likelihood (Laplace) adds
+// the rows resolve, and with them the motion prior's cost; docs/solver.md,
+// "Scales", gives the Monte Carlo). The states' marginal likelihood
+// (Laplace) adds
 //
 //   (1/2) log det H_xx(k),   d/dk = (1/(1 + k)) sum_rows tr(J_x H_xx^-1 J_x^T)
 //                                 = L_s / (1 + k),
@@ -34,11 +34,9 @@
 //   r~(x) = r(x) + (1/2) sum_j (r(x^ + s_j) + r(x^ - s_j) - 2 r(x^)),
 //
 // the correction taken at the solution x^ and added as a constant
-// (LeastSquares::SetMeanCorrection), until the next re-evaluation. Over 3
-// fleets of 100 cv logs (a wheel speed with a scale, ranges, gnss) the
-// wheel scale's error went from +3.8, +3.6, +1.9 std (joint maximum; +2.3
-// to +3.0 std with the log det alone on a like fleet) to +0.7, +0.6, -1.3
-// std (docs/solver.md).
+// (LeastSquares::SetMeanCorrection), until the next re-evaluation. What
+// the log det and the correction each remove of the bias, over fleets of
+// cv logs, is in docs/solver.md ("Scales").
 
 #ifndef FGS_SOLVER_SCALE_LOG_DET_H_
 #define FGS_SOLVER_SCALE_LOG_DET_H_

@@ -93,7 +93,7 @@ struct WindowOptions {
   bool warn_dropped = true;
   // Also record each step's thread CPU time (cpu_latency()): on a shared
   // machine the wall-clock latency includes the time the thread waited for
-  // a core. Each clock read costs about 0.4 us, so it is off by default.
+  // a core. Each clock read costs time, so it is off by default.
   bool cpu_latency = false;
   // Also report the estimated biases and scales at every step
   // (filtered_parameters(), departed_parameters()): one marginal covariance
