@@ -21,6 +21,21 @@ CvMotionFactor::CvMotionFactor(double dt, double q) : dt_(dt) {
   sqrt_information_ = info.llt().matrixU();
 }
 
+CvMotionCost::CvMotionCost(double dt, double q) {
+  const CvMotionFactor factor(dt, q);
+  const Eigen::Matrix4d& l = factor.sqrt_information();
+  dt_ = factor.dt();
+  a_ = l(0, 0);
+  b_ = l(0, 2);
+  c_ = l(2, 2);
+  // The pattern the cost relies on (a programmer's error if not).
+  const double pattern[16] = {a_,  0.0, b_, 0.0, 0.0, a_,  0.0, b_,
+                              0.0, 0.0, c_, 0.0, 0.0, 0.0, 0.0, c_};
+  for (int i = 0; i < 4; ++i) {
+    for (int j = 0; j < 4; ++j) CHECK_EQ(l(i, j), pattern[4 * i + j]);
+  }
+}
+
 Eigen::Matrix4d CvMotionFactor::Transition(double dt) {
   Eigen::Matrix4d f = Eigen::Matrix4d::Identity();
   f(0, 2) = f(1, 3) = dt;

@@ -59,19 +59,19 @@ class CvMotionFactor {
 };
 
 // The cv motion cost with its Jacobians in closed form (see above).
+// L has the pattern of two axes with the same (p, v) factor,
+//   [[a, 0, b, 0], [0, a, 0, b], [0, 0, c, 0], [0, 0, 0, c]],
+// so the cost keeps a, b, c (a motion factor per state: 24 bytes instead of
+// 128) and evaluates with the full L rebuilt on the stack, the same
+// arithmetic as from the full matrix.
 class CvMotionCost final : public ceres::SizedCostFunction<4, 4, 4> {
  public:
-  CvMotionCost(double dt, double q) {
-    const CvMotionFactor factor(dt, q);
-    dt_ = factor.dt();
-    for (int i = 0; i < 4; ++i) {
-      for (int j = 0; j < 4; ++j)
-        l_[4 * i + j] = factor.sqrt_information()(i, j);
-    }
-  }
+  CvMotionCost(double dt, double q);
 
   bool Evaluate(double const* const* parameters, double* residual,
                 double** jacobians) const override {
+    const double full[16] = {a_,  0.0, b_, 0.0, 0.0, a_,  0.0, b_,
+                             0.0, 0.0, c_, 0.0, 0.0, 0.0, 0.0, c_};
     const double* xa = parameters[0];
     const double* xb = parameters[1];
     const double e[4] = {xb[0] - xa[0] - dt_ * xa[2],
@@ -79,14 +79,14 @@ class CvMotionCost final : public ceres::SizedCostFunction<4, 4, 4> {
                          xb[3] - xa[3]};
     for (int i = 0; i < 4; ++i) {
       double r = 0.0;
-      for (int j = i; j < 4; ++j) r += l_[4 * i + j] * e[j];
+      for (int j = i; j < 4; ++j) r += full[4 * i + j] * e[j];
       residual[i] = r;
     }
     if (jacobians == nullptr) return true;
     if (jacobians[0] != nullptr) {  // -L F, row-major
       double* ja = jacobians[0];
       for (int i = 0; i < 4; ++i) {
-        const double* l = &l_[4 * i];
+        const double* l = &full[4 * i];
         ja[4 * i + 0] = -l[0];
         ja[4 * i + 1] = -l[1];
         ja[4 * i + 2] = -(l[2] + dt_ * l[0]);
@@ -94,14 +94,14 @@ class CvMotionCost final : public ceres::SizedCostFunction<4, 4, 4> {
       }
     }
     if (jacobians[1] != nullptr) {  // L, row-major
-      for (int k = 0; k < 16; ++k) jacobians[1][k] = l_[k];
+      for (int k = 0; k < 16; ++k) jacobians[1][k] = full[k];
     }
     return true;
   }
 
  private:
   double dt_ = 0.0;
-  double l_[16];  // L, row-major
+  double a_ = 0.0, b_ = 0.0, c_ = 0.0;  // L's entries (above)
 };
 
 inline ceres::CostFunction* CvMotionFactor::Create(double dt, double q) {
