@@ -28,12 +28,6 @@ CvMotionCost::CvMotionCost(double dt, double q) {
   a_ = l(0, 0);
   b_ = l(0, 2);
   c_ = l(2, 2);
-  // The pattern the cost relies on (a programmer's error if not).
-  const double pattern[16] = {a_,  0.0, b_, 0.0, 0.0, a_,  0.0, b_,
-                              0.0, 0.0, c_, 0.0, 0.0, 0.0, 0.0, c_};
-  for (int i = 0; i < 4; ++i) {
-    for (int j = 0; j < 4; ++j) CHECK_EQ(l(i, j), pattern[4 * i + j]);
-  }
 }
 
 Eigen::Matrix4d CvMotionFactor::Transition(double dt) {

@@ -63,7 +63,8 @@ class CvMotionFactor {
 //   [[a, 0, b, 0], [0, a, 0, b], [0, 0, c, 0], [0, 0, 0, c]],
 // so the cost keeps a, b, c (a motion factor per state: 24 bytes instead of
 // 128) and evaluates with the full L rebuilt on the stack, the same
-// arithmetic as from the full matrix.
+// arithmetic as from the full matrix (tests/batch_solver_path_test.cc
+// compares the two).
 class CvMotionCost final : public ceres::SizedCostFunction<4, 4, 4> {
  public:
   CvMotionCost(double dt, double q);
