@@ -22,16 +22,18 @@ LinearFactor::LinearFactor(std::vector<Block> blocks, Eigen::VectorXd r0)
 
 bool LinearFactor::Evaluate(double const* const* parameters, double* residuals,
                             double** jacobians) const {
-  Eigen::Map<Eigen::VectorXd> r(residuals, r0_.size());
+  const int m = static_cast<int>(r0_.size());
+  Eigen::Map<Eigen::VectorXd> r(residuals, m);
   r = r0_;
   for (size_t i = 0; i < blocks_.size(); ++i) {
     const Block& b = blocks_[i];
-    Eigen::VectorXd dx =
-        Eigen::Map<const Eigen::VectorXd>(parameters[i], b.x0.size()) - b.x0;
-    for (size_t j = 0; j < b.is_angle.size(); ++j) {
-      if (b.is_angle[j]) dx[j] = WrapAngle(dx[j]);
+    const int size = static_cast<int>(b.x0.size());
+    // r += J (x - x0), column by column: no temporary to allocate.
+    for (int c = 0; c < size; ++c) {
+      double dx = parameters[i][c] - b.x0[c];
+      if (!b.is_angle.empty() && b.is_angle[c]) dx = WrapAngle(dx);
+      r += b.jacobian.col(c) * dx;
     }
-    r += b.jacobian * dx;
     if (jacobians != nullptr && jacobians[i] != nullptr) {
       Eigen::Map<Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic,
                                Eigen::RowMajor>>(jacobians[i], r0_.size(),
@@ -52,21 +54,6 @@ ceres::CostFunction* MakeGaussianPrior(const Eigen::VectorXd& mean,
   blocks[0].is_angle = is_angle;
   return new LinearFactor(std::move(blocks),
                           Eigen::VectorXd::Zero(mean.size()));
-}
-
-ceres::CostFunction* MakeRandomWalkFactor(const Eigen::MatrixXd& q_per_second,
-                                          double dt) {
-  CHECK_GT(dt, 0.0);
-  Eigen::MatrixXd sqrt_info;
-  CHECK(SqrtInformation(q_per_second * dt, &sqrt_info))
-      << "random-walk Q is not SPD";
-  const int n = static_cast<int>(q_per_second.rows());
-  std::vector<LinearFactor::Block> blocks(2);
-  blocks[0].jacobian = -sqrt_info;
-  blocks[0].x0 = Eigen::VectorXd::Zero(n);
-  blocks[1].jacobian = sqrt_info;
-  blocks[1].x0 = Eigen::VectorXd::Zero(n);
-  return new LinearFactor(std::move(blocks), Eigen::VectorXd::Zero(n));
 }
 
 }  // namespace fgs

@@ -43,12 +43,6 @@ ceres::CostFunction* MakeGaussianPrior(const Eigen::VectorXd& mean,
                                        const Eigen::MatrixXd& cov,
                                        const std::vector<bool>& is_angle = {});
 
-// Random-walk between-factor on consecutive bias states,
-//   s_b = s_a + q,  q ~ N(0, Q dt):   residual = L (s_b - s_a),
-// L^T L = (Q dt)^-1. Blocks: s_a, s_b.
-ceres::CostFunction* MakeRandomWalkFactor(const Eigen::MatrixXd& q_per_second,
-                                          double dt);
-
 }  // namespace fgs
 
 #endif  // FGS_FACTORS_LINEAR_FACTOR_H_

@@ -7,6 +7,7 @@
 
 #include "ceres/loss_function.h"
 #include "factors/linear_factor.h"
+#include "factors/random_walk_cost.h"
 #include "factors/whitening.h"
 #include "glog/logging.h"
 #include "problems/output_file.h"

@@ -5,13 +5,11 @@
 
 #include "Eigen/Cholesky"
 #include "factors/linear_factor.h"
+#include "factors/random_walk_cost.h"
 #include "glog/logging.h"
 
 namespace fgs {
 namespace {
-
-using RowMajor =
-    Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
 
 // The covariance (L^T L)^-1 of a one-block Gaussian prior (a LinearFactor).
 Eigen::MatrixXd PriorCovariance(const ceres::CostFunction& cost) {
@@ -35,8 +33,9 @@ FilterLayout::FilterLayout(FactorGraph* graph) : graph_(graph) {
     if (r.kind == ResidualKind::kParameterPrior) {
       prior_of[problem.blocks(i)[0]] = PriorCovariance(*r.cost);
     } else if (r.kind == ResidualKind::kRandomWalk) {
-      const auto* walk = dynamic_cast<const LinearFactor*>(r.cost.get());
-      const Eigen::MatrixXd& l = walk->blocks()[1].jacobian;
+      const auto* walk = dynamic_cast<const RandomWalkCost*>(r.cost.get());
+      CHECK(walk != nullptr);
+      const Eigen::MatrixXd l = walk->sqrt_information();
       const Eigen::MatrixXd info = l.transpose() * l;
       walk_from[problem.blocks(i)[0]] = info.ldlt().solve(
           Eigen::MatrixXd::Identity(info.rows(), info.cols()));
@@ -173,7 +172,7 @@ bool FilterLayout::Evaluate(const MeasurementEntry& e, const Eigen::VectorXd& s,
     values[k] = problem.parameter(blocks[k]).data;
     column[k] = -1;  // held at its value
   }
-  RowMajor jac[4];
+  RowMajor* jac = jac_;
   double* jac_ptr[4] = {nullptr, nullptr, nullptr, nullptr};
   if (J != nullptr) {
     for (int i = 0; i < nb; ++i) {

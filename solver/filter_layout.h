@@ -88,6 +88,11 @@ class FilterLayout {
   // bias prior's covariance.
   std::vector<int> correction_of_;
   std::vector<Eigen::MatrixXd> correction_prior_;
+  // Scratch of Evaluate: each block's Jacobian, kept so that an evaluation
+  // allocates nothing once the sizes have been seen.
+  using RowMajor =
+      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+  mutable RowMajor jac_[4];
 };
 
 // A stand-in for a parameter without a prior: the filter needs a finite

@@ -1,6 +1,7 @@
 // The window's graph: its blocks and factors, and the rows pushed into it
 // (states found or inserted, intervals opened, rows dropped).
 
+#include "factors/random_walk_cost.h"
 #include "solver/sliding_window_impl.h"
 
 namespace fgs {

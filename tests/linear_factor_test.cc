@@ -13,6 +13,7 @@
 #include "Eigen/Core"
 #include "ceres/cost_function.h"
 #include "factors/angles.h"
+#include "factors/random_walk_cost.h"
 #include "gtest/gtest.h"
 
 namespace fgs {
@@ -183,7 +184,7 @@ TEST(MakeGaussianPrior, WrapsTheHeading) {
 
 // s_b = s_a + q, q ~ N(0, Q dt): residual L (s_b - s_a), L^T L = (Q dt)^-1;
 // Jacobians -L and L.
-TEST(MakeRandomWalkFactor, ResidualJacobianAndWhitening) {
+TEST(RandomWalkCost, ResidualJacobianAndWhitening) {
   std::mt19937 rng(4);
   for (int n : {1, 2, 3}) {
     for (double dt : {1e-3, 0.1, 2.5}) {
@@ -194,6 +195,9 @@ TEST(MakeRandomWalkFactor, ResidualJacobianAndWhitening) {
       ASSERT_EQ(f->num_residuals(), n);
       ASSERT_EQ(f->parameter_block_sizes(), (std::vector<int32_t>{n, n}));
       const Eigen::MatrixXd l = UpperSqrtInformation(q * dt);
+      const RandomWalkCost walk(q, dt);
+      EXPECT_LT((walk.sqrt_information() - l).cwiseAbs().maxCoeff(),
+                1e-12 * l.cwiseAbs().maxCoeff());
       const Eigen::VectorXd sa = Gaussian(rng, n, 1), sb = Gaussian(rng, n, 1);
       std::vector<Eigen::MatrixXd> jac;
       const Eigen::VectorXd r = Evaluate(*f, {sa, sb}, &jac);
