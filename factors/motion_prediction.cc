@@ -24,41 +24,48 @@ bool Negligible(const Eigen::VectorXd& step, const Eigen::VectorXd& x) {
 
 bool PredictMotion(ceres::CostFunction* motion, const MotionModelInfo& model,
                    const double* x_a, double dt, MotionPrediction* out) {
-  using RowMajor =
-      Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
   const int n = model.dim;
+  MotionPrediction::Scratch& s = out->scratch;
   out->x.resize(n);
   model.propagate(x_a, dt, out->x.data());
   auto* noise = dynamic_cast<StateDependentNoise*>(motion);
-  Eigen::VectorXd r(n);
-  RowMajor a(n, n), b(n, n);
+  s.r.resize(n);
+  s.a.resize(n, n);
+  s.b.resize(n, n);
   const double* p[] = {x_a, out->x.data()};
-  auto evaluate = [&](bool with_a) {
+  // Both Jacobians at every evaluation: where the propagation is already
+  // the solution (a linear model), the first one is also the last.
+  auto evaluate = [&]() {
     if (noise != nullptr && !noise->SetNoiseReference(p)) return false;
-    double* j[] = {with_a ? a.data() : nullptr, b.data()};
-    return motion->Evaluate(p, r.data(), j) && r.allFinite() && b.allFinite() &&
-           (!with_a || a.allFinite());
+    double* j[] = {s.a.data(), s.b.data()};
+    return motion->Evaluate(p, s.r.data(), j) && s.r.allFinite() &&
+           s.b.allFinite() && s.a.allFinite();
   };
   bool converged = false;
+  bool evaluated_at_x = false;
   for (int it = 0; it < 10; ++it) {
-    if (!evaluate(false)) return false;
-    if (r.norm() <= 1e-9) {
+    if (!evaluate()) return false;
+    evaluated_at_x = true;
+    if (s.r.norm() <= 1e-9) {
       converged = true;
       break;
     }
-    const Eigen::VectorXd step = b.fullPivLu().solve(r);
-    if (!step.allFinite()) return false;
-    out->x -= step;
-    if (Negligible(step, out->x)) {
+    s.lu.compute(s.b);
+    s.step = s.lu.solve(s.r);
+    if (!s.step.allFinite()) return false;
+    out->x -= s.step;
+    evaluated_at_x = false;
+    if (Negligible(s.step, out->x)) {
       converged = true;
       break;
     }
   }
-  if (!evaluate(true)) return false;
-  converged = converged || r.norm() <= 1e-9;
-  const Eigen::MatrixXd b_inv = b.fullPivLu().inverse();
-  out->F = -b_inv * a;
-  out->Q = b_inv * b_inv.transpose();
+  if (!evaluated_at_x && !evaluate()) return false;
+  converged = converged || s.r.norm() <= 1e-9;
+  s.lu.compute(s.b);
+  s.b_inv = s.lu.inverse();
+  out->F.noalias() = -s.b_inv * s.a;
+  out->Q.noalias() = s.b_inv * s.b_inv.transpose();
   for (int i = 0; i < n; ++i) {
     if (model.IsAngle(i)) out->x[i] = WrapAngle(out->x[i]);
   }

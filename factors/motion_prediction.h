@@ -16,6 +16,7 @@
 #define FGS_FACTORS_MOTION_PREDICTION_H_
 
 #include "Eigen/Core"
+#include "Eigen/LU"
 #include "ceres/cost_function.h"
 #include "factors/motion_registry.h"
 
@@ -25,6 +26,16 @@ struct MotionPrediction {
   Eigen::VectorXd x;  // x_b, angles wrapped
   Eigen::MatrixXd F;
   Eigen::MatrixXd Q;
+
+  // PredictMotion's scratch: a caller that reuses one MotionPrediction
+  // allocates nothing once the sizes have been seen.
+  struct Scratch {
+    using RowMajor =
+        Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
+    Eigen::VectorXd r, step;
+    RowMajor a, b, b_inv;
+    Eigen::FullPivLU<RowMajor> lu;
+  } scratch;
 };
 
 // False if the cost cannot be evaluated or Newton's method does not bring

@@ -20,10 +20,12 @@ constexpr double kStartDistance = 3.0;
 // row passes without the full test.
 constexpr double kMaxLinearizationError = 1.0;
 constexpr double kScreen = 0.1;
-// A step of less than 1e-8 posterior standard deviations (its square here)
-// ends the iteration, untaken. Gauss-Newton's next step would be of
-// rounding size, which an absolute test would chase up to kMaxIterations.
-constexpr double kNegligibleStep = 1e-16;
+// A step of less than 1e-4 posterior standard deviations (its square here)
+// ends the iteration, untaken. The update only starts the batch solve,
+// which that much does not change; an absolute test would chase rounding
+// up to kMaxIterations. A linear row's second step is of rounding size, so
+// its update stays the exact Kalman update.
+constexpr double kNegligibleStep = 1e-8;
 
 }  // namespace
 
@@ -109,11 +111,12 @@ double FilterUpdate::LinearizedMerit(const Eigen::VectorXd& s,
 
 double FilterUpdate::Iterate(const std::vector<int>& rows,
                              const Eigen::VectorXd& s_hat,
-                             const Eigen::MatrixXd& P, Eigen::VectorXd* s) {
+                             const Eigen::MatrixXd& P, bool linearized,
+                             Eigen::VectorXd* s) {
   const int ds = layout_.s_dim();
   // at_s: r_ and J_ hold the rows at *s. A trial point is linearised
   // right away, so that an accepted step needs no second evaluation there.
-  bool at_s = Linearize(rows, *s);
+  bool at_s = linearized || Linearize(rows, *s);
   double merit = at_s ? LinearizedMerit(*s, s_hat) : Merit(rows, *s, s_hat);
   for (int it = 0; it < kMaxIterations && std::isfinite(merit); ++it) {
     if (!at_s && !(at_s = Linearize(rows, *s))) break;
@@ -139,8 +142,8 @@ double FilterUpdate::Iterate(const std::vector<int>& rows,
     pss_ldlt_.solveInPlace(prior_solved_);
     const double moved =
         step_.dot(prior_solved_) + (J_.leftCols(ds) * step_).squaredNorm();
-    // A step of rounding size is not taken: *s is the solution, and r_ and
-    // J_ stay at it.
+    // A negligible step (kNegligibleStep) is not taken: *s is the
+    // solution, and r_ and J_ stay at it.
     if (moved < kNegligibleStep) break;
     bool at_next = Linearize(rows, next_);
     double next_merit =
@@ -165,10 +168,15 @@ double FilterUpdate::Iterate(const std::vector<int>& rows,
 
 std::vector<Eigen::VectorXd> FilterUpdate::PositionStarts(
     const std::vector<int>& rows, const Eigen::VectorXd& s_hat,
-    const Eigen::MatrixXd& P) {
+    const Eigen::MatrixXd& P, bool linearized) {
   std::vector<Eigen::VectorXd> starts;
+  int at = 0;
   for (int e : rows) {
     const MeasurementEntry& entry = graph_.measurements[e];
+    const int me =
+        graph_.problem->residual(entry.residual).cost->num_residuals();
+    const int row_at = at;
+    at += me;
     const SensorSpec& spec = graph_.setup->sensors[entry.sensor];
     const SensorTypeInfo& type = *spec.type;
     if (type.invert_position == nullptr) continue;
@@ -191,7 +199,19 @@ std::vector<Eigen::VectorXd> FilterUpdate::PositionStarts(
     context.position[1] = spec.position[1];
     Eigen::Vector2d p;
     if (!type.invert_position(y, context, p.data()) || !p.allFinite()) continue;
-    if (Expected(entry, s_hat, P)) continue;
+    if (linearized) {
+      if (Expected(r_.segment(row_at, me), J_.middleRows(row_at, me), P)) {
+        continue;
+      }
+    } else {
+      row_r_.resize(me);
+      row_J_.resize(me, layout_.dim());
+      if (layout_.EvaluateRow(entry, s_hat, row_r_.data(), row_J_) &&
+          Expected(Eigen::Map<const Eigen::VectorXd>(row_r_.data(), me), row_J_,
+                   P)) {
+        continue;
+      }
+    }
     Eigen::VectorXd start = s_hat;
     start.head<2>() = p;
     starts.push_back(start);
@@ -199,19 +219,17 @@ std::vector<Eigen::VectorXd> FilterUpdate::PositionStarts(
   return starts;
 }
 
-bool FilterUpdate::Expected(const MeasurementEntry& entry,
-                            const Eigen::VectorXd& s_hat,
+bool FilterUpdate::Expected(const Eigen::Ref<const Eigen::VectorXd>& nu,
+                            const Eigen::Ref<const Eigen::MatrixXd>& J,
                             const Eigen::MatrixXd& P) {
-  const int me = graph_.problem->residual(entry.residual).cost->num_residuals();
-  row_r_.resize(me);
-  row_J_.resize(me, layout_.dim());
-  if (!layout_.EvaluateRow(entry, s_hat, row_r_.data(), row_J_)) return false;
-  Eigen::MatrixXd S = row_J_ * P * row_J_.transpose();
-  S.diagonal().array() += 1.0;
-  const Eigen::LLT<Eigen::MatrixXd> llt(S);
-  if (llt.info() != Eigen::Success) return false;
-  const Eigen::Map<const Eigen::VectorXd> nu(row_r_.data(), me);
-  const double d2 = nu.dot(llt.solve(nu));
+  JP_.noalias() = J * P;
+  S_.noalias() = JP_ * J.transpose();
+  S_.diagonal().array() += 1.0;
+  llt_.compute(S_);
+  if (llt_.info() != Eigen::Success) return false;
+  nu_ = nu;
+  llt_.solveInPlace(nu_);
+  const double d2 = nu.dot(nu_);
   return d2 <= kStartDistance * kStartDistance;
 }
 
@@ -221,7 +239,8 @@ bool FilterUpdate::Linear(int row, const Eigen::VectorXd& s,
   const MeasurementEntry& entry = graph_.measurements[row];
   const int n = layout_.n();
   // The row's inputs in s: the state, its interval start, its walk.
-  std::vector<int> inputs;
+  std::vector<int>& inputs = inputs_;
+  inputs.clear();
   for (int i = 0; i < n; ++i) inputs.push_back(i);
   if (entry.prev_state >= 0) {
     const int c = layout_.clone_of(entry.sensor);
@@ -238,45 +257,50 @@ bool FilterUpdate::Linear(int row, const Eigen::VectorXd& s,
     for (int i = 0; i < size; ++i) inputs.push_back(c + i);
   }
   const int k = static_cast<int>(inputs.size());
-  Eigen::MatrixXd sub(k, k);
+  Eigen::MatrixXd& sub = sub_;
+  sub.resize(k, k);
   for (int a = 0; a < k; ++a) {
     for (int b = 0; b < k; ++b) sub(a, b) = P(inputs[a], inputs[b]);
   }
   // L L^T = sub, by the pivoted LDL^T factorisation, sub = Pi^T U D U^T Pi
   // and L = Pi^T U D^1/2; sub may be near singular, so D is clamped at 0.
-  const Eigen::LDLT<Eigen::MatrixXd> ldlt(sub);
-  if (ldlt.info() != Eigen::Success) return false;
-  Eigen::MatrixXd L = ldlt.matrixL();
-  L = ldlt.transpositionsP().transpose() *
-      (L * ldlt.vectorD().cwiseMax(0.0).cwiseSqrt().asDiagonal());
+  sub_ldlt_.compute(sub);
+  if (sub_ldlt_.info() != Eigen::Success) return false;
+  Eigen::MatrixXd& L = L_;
+  sub = sub_ldlt_.matrixL();
+  sub = sub * sub_ldlt_.vectorD().cwiseMax(0.0).cwiseSqrt().asDiagonal();
+  L = sub_ldlt_.transpositionsP().transpose() * sub;
   const int me = graph_.problem->residual(entry.residual).cost->num_residuals();
   const Eigen::Map<const Eigen::VectorXd> r0(r_at_s, me);
-  Eigen::VectorXd r1(me);
-  Eigen::MatrixXd JL(me, k);
+  r1_.resize(me);
+  Eigen::MatrixXd& JL = JL_;
+  JL.resize(me, k);
   for (int a = 0; a < k; ++a) {
     JL.col(a).setZero();
     for (int b = 0; b < k; ++b) JL.col(a) += J.col(inputs[b]) * L(b, a);
   }
+  const SensorTypeInfo& type = *graph_.setup->sensors[entry.sensor].type;
   // The error of the linearisation at s + sign * L u.
   auto error = [&](const Eigen::VectorXd& u, double sign) {
-    Eigen::VectorXd moved = s;
-    const Eigen::VectorXd delta = L * u;
-    for (int a = 0; a < k; ++a) moved[inputs[a]] += sign * delta[a];
-    if (!layout_.EvaluateRow(entry, moved, r1.data())) {
+    moved_ = s;
+    delta_.noalias() = L * u;
+    for (int a = 0; a < k; ++a) moved_[inputs[a]] += sign * delta_[a];
+    if (!layout_.EvaluateRow(entry, moved_, r1_.data())) {
       return std::numeric_limits<double>::infinity();
     }
-    Eigen::VectorXd e = r1 - r0 - sign * (JL * u);
-    const SensorTypeInfo& type = *graph_.setup->sensors[entry.sensor].type;
+    error_ = r1_ - r0;
+    error_.noalias() -= sign * (JL * u);
     for (int i = 0; i < me; ++i) {
-      if (type.is_angle[i]) e[i] = WrapAngle(e[i]);
+      if (type.is_angle[i]) error_[i] = WrapAngle(error_[i]);
     }
-    return e.lpNorm<Eigen::Infinity>();
+    return error_.lpNorm<Eigen::Infinity>();
   };
-  const Eigen::VectorXd ones = Eigen::VectorXd::Ones(k) / std::sqrt(k);
-  if (std::max(error(ones, 1.0), error(ones, -1.0)) < kScreen) return true;
+  u_.setConstant(k, 1.0 / std::sqrt(k));
+  if (std::max(error(u_, 1.0), error(u_, -1.0)) < kScreen) return true;
   for (int a = 0; a < k; ++a) {
-    const Eigen::VectorXd u = Eigen::VectorXd::Unit(k, a);
-    if (std::max(error(u, 1.0), error(u, -1.0)) > kMaxLinearizationError) {
+    u_.setZero();
+    u_[a] = 1.0;
+    if (std::max(error(u_, 1.0), error(u_, -1.0)) > kMaxLinearizationError) {
       return false;
     }
   }
@@ -288,17 +312,23 @@ void FilterUpdate::Update(const std::vector<int>& rows, Eigen::VectorXd* s,
   result->used.clear();
   result->held_back.clear();
   const int ds = layout_.s_dim();
-  const Eigen::VectorXd s_hat = *s;
-  const Eigen::MatrixXd P_hat = *P;
+  const Eigen::VectorXd& s_hat = s_hat_ = *s;
+  const Eigen::MatrixXd& P_hat = P_hat_ = *P;
   pss_ldlt_.compute(P_hat.topLeftCorner(ds, ds));
-  std::vector<int> use = rows;
+  std::vector<int>& use = use_;
+  use = rows;
   for (int round = 0; round < 4 && !use.empty(); ++round) {
-    // The best of the starts.
-    Eigen::VectorXd best = s_hat;
-    double best_merit = Iterate(use, s_hat, P_hat, &best);
+    // The best of the starts. The rows at the prediction serve both the
+    // start test and the first iterate from the prediction.
+    const bool at_hat = Linearize(use, s_hat);
+    std::vector<Eigen::VectorXd> starts =
+        PositionStarts(use, s_hat, P_hat, at_hat);
+    Eigen::VectorXd& best = best_;
+    best = s_hat;
+    double best_merit = Iterate(use, s_hat, P_hat, at_hat, &best);
     bool linearized_at_best = linearized_at_result_;
-    for (Eigen::VectorXd start : PositionStarts(use, s_hat, P_hat)) {
-      const double merit = Iterate(use, s_hat, P_hat, &start);
+    for (Eigen::VectorXd& start : starts) {
+      const double merit = Iterate(use, s_hat, P_hat, false, &start);
       if (merit < best_merit) {
         best_merit = merit;
         best = start;
@@ -307,36 +337,41 @@ void FilterUpdate::Update(const std::vector<int>& rows, Eigen::VectorXd* s,
         linearized_at_best = false;
       }
     }
-    // The covariance with the Schmidt gain at the solution (Joseph form).
+    // The covariance with the Schmidt gain at the solution (Joseph form),
+    //   K = P J^T S^-1,  P+ = (I - K J) P (I - K J)^T + K K^T.
     if (!linearized_at_best && !Linearize(use, best)) break;
-    Eigen::MatrixXd S = J_ * P_hat * J_.transpose();
-    S.diagonal().array() += 1.0;
-    const Eigen::LLT<Eigen::MatrixXd> llt(S);
-    if (llt.info() != Eigen::Success) break;
-    const Eigen::MatrixXd K = (llt.solve(J_ * P_hat)).transpose();
-    Eigen::MatrixXd IKJ = -K * J_;
-    IKJ.diagonal().array() += 1.0;
-    const Eigen::MatrixXd P_post =
-        IKJ * P_hat * IKJ.transpose() + K * K.transpose();
-    if (!best.allFinite() || !P_post.allFinite()) break;
-    std::vector<int> keep, drop;
+    JP_.noalias() = J_ * P_hat;
+    S_.noalias() = JP_ * J_.transpose();
+    S_.diagonal().array() += 1.0;
+    llt_.compute(S_);
+    if (llt_.info() != Eigen::Success) break;
+    llt_.solveInPlace(JP_);  // S^-1 J P = K^T
+    IKJ_.noalias() = -JP_.transpose() * J_;
+    IKJ_.diagonal().array() += 1.0;
+    IKJP_.noalias() = IKJ_ * P_hat;
+    P_post_.noalias() = IKJP_ * IKJ_.transpose();
+    P_post_.noalias() += JP_.transpose() * JP_;
+    if (!best.allFinite() || !P_post_.allFinite()) break;
+    keep_.clear();
+    drop_.clear();
     int at = 0;
     for (int e : use) {
       const int me = graph_.problem->residual(graph_.measurements[e].residual)
                          .cost->num_residuals();
       const bool linear =
-          Linear(e, best, P_post, r_.data() + at, J_.middleRows(at, me));
-      (linear ? keep : drop).push_back(e);
+          Linear(e, best, P_post_, r_.data() + at, J_.middleRows(at, me));
+      (linear ? keep_ : drop_).push_back(e);
       at += me;
     }
-    if (drop.empty()) {
+    if (drop_.empty()) {
       *s = best;
-      *P = 0.5 * (P_post + P_post.transpose());
+      *P = 0.5 * (P_post_ + P_post_.transpose());
       result->used = use;
       return;
     }
-    result->held_back.insert(result->held_back.end(), drop.begin(), drop.end());
-    use = keep;
+    result->held_back.insert(result->held_back.end(), drop_.begin(),
+                             drop_.end());
+    use.swap(keep_);
   }
   // Nothing usable: the prediction stands.
   *s = s_hat;

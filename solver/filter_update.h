@@ -63,17 +63,21 @@ class FilterUpdate {
   // The merit at s from the rows last linearised there (r_).
   double LinearizedMerit(const Eigen::VectorXd& s,
                          const Eigen::VectorXd& s_hat) const;
-  // The iterated update from `start`; returns its merit, and sets
+  // The iterated update from *s; returns its merit, and sets
   // linearized_at_result_ if r_ and J_ hold the rows at the result.
+  // `linearized`: r_ and J_ hold them at *s already.
   double Iterate(const std::vector<int>& rows, const Eigen::VectorXd& s_hat,
-                 const Eigen::MatrixXd& P, Eigen::VectorXd* s);
+                 const Eigen::MatrixXd& P, bool linearized, Eigen::VectorXd* s);
   // Starts other than the prediction, from rows that give a position.
+  // `linearized`: r_ and J_ hold the rows at s_hat.
   std::vector<Eigen::VectorXd> PositionStarts(const std::vector<int>& rows,
                                               const Eigen::VectorXd& s_hat,
-                                              const Eigen::MatrixXd& P);
-  // Whether the row's innovation at the prediction lies within 3 of its
-  // standard deviations; false where the row cannot be evaluated.
-  bool Expected(const MeasurementEntry& entry, const Eigen::VectorXd& s_hat,
+                                              const Eigen::MatrixXd& P,
+                                              bool linearized);
+  // Whether a row's innovation nu (whitened, with its Jacobian J at the
+  // prediction) lies within 3 of its standard deviations.
+  bool Expected(const Eigen::Ref<const Eigen::VectorXd>& nu,
+                const Eigen::Ref<const Eigen::MatrixXd>& J,
                 const Eigen::MatrixXd& P);
   // r_at_s and J: the row's whitened residual and Jacobian at s.
   bool Linear(int row, const Eigen::VectorXd& s, const Eigen::MatrixXd& P,
@@ -99,6 +103,13 @@ class FilterUpdate {
   mutable Eigen::VectorXd prior_d_, prior_solved_;
   Eigen::MatrixXd JP_, S_;
   Eigen::LLT<Eigen::MatrixXd> llt_;
+  // Scratch of Update, Expected and Linear.
+  Eigen::VectorXd s_hat_, best_;
+  Eigen::MatrixXd P_hat_, IKJ_, IKJP_, P_post_;
+  std::vector<int> use_, keep_, drop_, inputs_;
+  Eigen::MatrixXd sub_, L_, JL_;
+  Eigen::LDLT<Eigen::MatrixXd> sub_ldlt_;
+  Eigen::VectorXd r1_, moved_, delta_, error_, u_;
 };
 
 }  // namespace fgs

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <memory>
 
 #include "Eigen/Cholesky"
 #include "Eigen/LU"
@@ -20,10 +21,13 @@ namespace {
 // allocation, not five per state.
 class PerState {
  public:
+  // Left uninitialised: Forward writes each entry that Backward reads
+  // (every state's filtered entry, the predicted ones from state 1 on)
+  // before it is read, and zeroing it first is a pass over every page.
   void Resize(int states, int rows, int cols) {
     rows_ = rows;
     cols_ = cols;
-    data_.assign(static_cast<size_t>(states) * rows * cols, 0.0);
+    data_.reset(new double[static_cast<size_t>(states) * rows * cols]);
   }
   Eigen::Map<Eigen::MatrixXd> operator[](int k) {
     return {&data_[static_cast<size_t>(k) * rows_ * cols_], rows_, cols_};
@@ -34,7 +38,7 @@ class PerState {
 
  private:
   int rows_ = 0, cols_ = 0;
-  std::vector<double> data_;
+  std::unique_ptr<double[]> data_;
 };
 
 class Filter {
