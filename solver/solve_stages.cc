@@ -102,6 +102,9 @@ Status Covariances(LeastSquares* problem, const Ordering& ordering,
                                 &result->undetermined_block);
     }
   }
+  // From here on only R is read: the rows go before the selected inverse
+  // allocates its own (the fit report evaluates its Jacobians itself).
+  (*qr)->ReleaseRows();
   (*qr)->MarginalCovariances(&result->covariances);
   return Status::Ok();
 }

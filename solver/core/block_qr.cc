@@ -122,6 +122,19 @@ void BlockQr::Clear() {
   sealed_ = false;
   factorized_ = false;
   has_sigma_ = false;
+  rows_released_ = false;
+}
+
+void BlockQr::ReleaseRows() {
+  CHECK(factorized_);
+  for (Part& part : parts_) {
+    std::vector<Group>().swap(part.groups);
+    std::vector<int>().swap(part.group_blocks);
+    std::vector<double>().swap(part.data);
+    std::vector<double>().swap(part.made);
+    part.made_pending = 0;
+  }
+  rows_released_ = true;
 }
 
 void BlockQr::Seal() const {
@@ -436,6 +449,7 @@ bool BlockQr::Eliminate(Part* part, const double* damping, int* bad_block,
 
 bool BlockQr::Factorize(const double* damping, int* bad_block,
                         int* bad_component) {
+  CHECK(!rows_released_);
   Seal();
   factorized_ = false;
   has_sigma_ = false;
@@ -612,6 +626,7 @@ int BlockQr::input_tag(int group) const {
 void BlockQr::InputRows(int group, const Eigen::VectorXd& dx,
                         std::vector<double>* r,
                         std::vector<double>* j_dx) const {
+  CHECK(!rows_released_);
   const int p = PartOfGroup(group);
   const Part& part = parts_[p];
   const Group& g = part.groups[group - input_first_[p]];
@@ -636,6 +651,7 @@ void BlockQr::InputRows(int group, const Eigen::VectorXd& dx,
 Eigen::VectorXd BlockQr::SolveNormalOfRows(
     const std::vector<Eigen::VectorXd>& w_by_group) const {
   CHECK(factorized_);
+  CHECK(!rows_released_);
   Seal();
   const int parts = num_parts();
   const Part& tail = parts_.back();

@@ -104,6 +104,12 @@ class BlockQr {
   // Ends a round of AddRows (the readers below call it if need be, but not
   // safely from several threads at once).
   void FinishRows();
+  // After Factorize: frees the rows added and the groups that eliminating
+  // made, keeping R, z and the column norms, when all that is left to do
+  // is read R (Step, the covariances). Factorize and the readers of the
+  // rows (InputRows, SolveNormalOfRows) may not be called after it, until
+  // Clear.
+  void ReleaseRows();
 
   // Factorises the rows added, with the damping rows diag(damping) (dim()
   // values; null: none). May be called again, with another damping. Fails,
@@ -274,6 +280,7 @@ class BlockQr {
   mutable std::vector<int> input_first_;
   mutable bool sealed_ = false;
   bool factorized_ = false;
+  bool rows_released_ = false;
   mutable bool has_sigma_ = false;
 };
 
