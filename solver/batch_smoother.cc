@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <memory>
+#include <utility>
 
 #include "factors/angles.h"
 #include "factors/motion_prediction.h"
@@ -98,17 +99,20 @@ void CollectResult(const std::vector<Measurement>& rows,
   // States, and the distinct row times that share one a little apart.
   size_t next = 0;
   std::vector<double> extra;
-  auto add = [&](double t, const Eigen::VectorXd& x, const Eigen::MatrixXd& P) {
+  auto add = [&](double t, Eigen::VectorXd x, Eigen::MatrixXd P) {
     result->t.push_back(t);
-    result->x.push_back(x);
-    result->P.push_back(P);
+    result->x.push_back(std::move(x));
+    result->P.push_back(std::move(P));
   };
+  result->t.reserve(graph.num_states());
+  result->x.reserve(graph.num_states());
+  result->P.reserve(graph.num_states());
   for (int k = 0; k < graph.num_states(); ++k) {
     Eigen::VectorXd x = Eigen::Map<const Eigen::VectorXd>(graph.state(k), n);
     for (int c = 0; c < n; ++c) {
       if (graph.motion->IsAngle(c)) x[c] = WrapAngle(x[c]);
     }
-    const Eigen::MatrixXd P = cov_of(graph.state_block[k], n);
+    Eigen::MatrixXd P = cov_of(graph.state_block[k], n);
     extra.clear();
     for (; next < graph.measurements.size() &&
            graph.measurements[next].state == k;
@@ -127,9 +131,9 @@ void CollectResult(const std::vector<Measurement>& rows,
       Eigen::VectorXd xt;
       Eigen::MatrixXd Pt;
       MoveEstimate(graph, k, t, P, &xt, &Pt);
-      add(t, xt, Pt);
+      add(t, std::move(xt), std::move(Pt));
     }
-    if (!state_added) add(graph.times[k], x, P);
+    if (!state_added) add(graph.times[k], std::move(x), std::move(P));
   }
   result->parameters.clear();
   for (const SensorBlocks& b : graph.sensors) {
@@ -211,8 +215,9 @@ Status SmoothLog(const Setup& setup, const std::vector<Measurement>& rows,
       CheckDeterminedByData(*graph.problem, ordering, solved.covariances)));
   result->fit =
       MakeFitReport(*graph.problem, ordering, solved.factorization.get());
-  // The factorisation (the Jacobian, R and the selected inverse: most of
-  // the solve's memory) is done with; free it before the result is made.
+  // The factorisation (R and the selected inverse, the rows already
+  // released: most of the solve's memory) is done with; free it before the
+  // result is made.
   solved.factorization.reset();
   CollectResult(rows, graph, ordering,
                 options.compute_covariances ? solved.covariances

@@ -45,51 +45,73 @@ std::string GroupName(const LeastSquares& problem, const ResidualBlock& r) {
   return "other";
 }
 
-// trace(J Sigma J^T) of residual i over the ordered blocks it touches.
-double Leverage(const LeastSquares& problem, const Ordering& ordering,
-                const BlockQr& qr, int i) {
+// One residual's values and its Jacobian's free columns on the ordered
+// blocks, kept across residuals so that the report allocates nothing per
+// residual once the sizes have been seen.
+struct RowScratch {
+  std::vector<RowMajor> full;
+  std::vector<double*> ptr;
+  std::vector<double> r;
+  std::vector<Eigen::MatrixXd> jac;  // the free columns, by ordered block
+  std::vector<int> pos;              // their positions in the ordering
+  Eigen::MatrixXd js;
+};
+
+// Evaluates residual i into s->r, with the Jacobians if `jacobians`; false
+// if it cannot be evaluated.
+bool EvaluateRow(const LeastSquares& problem, const Ordering& ordering, int i,
+                 bool jacobians, RowScratch* s) {
   const int m = problem.residual(i).cost->num_residuals();
   const int nb = problem.num_blocks(i);
   const int* blocks = problem.blocks(i);
-  std::vector<RowMajor> full(nb);
-  std::vector<double*> ptr(nb, nullptr);
+  s->r.resize(m);
+  s->pos.clear();
+  if (!jacobians) return problem.Evaluate(i, s->r.data(), nullptr);
+  if (static_cast<int>(s->full.size()) < nb) {
+    s->full.resize(nb);
+    s->jac.resize(nb);
+  }
+  s->ptr.assign(nb, nullptr);
   for (int k = 0; k < nb; ++k) {
     if (ordering.position(blocks[k]) < 0) continue;
-    full[k].resize(m, problem.parameter(blocks[k]).size);
-    ptr[k] = full[k].data();
+    s->full[k].resize(m, problem.parameter(blocks[k]).size);
+    s->ptr[k] = s->full[k].data();
   }
-  std::vector<double> r(m);
-  if (!problem.Evaluate(i, r.data(), ptr.data())) return 0.0;
-  // The free columns of each, and their positions.
-  std::vector<Eigen::MatrixXd> jac;
-  std::vector<int> pos;
+  if (!problem.Evaluate(i, s->r.data(), s->ptr.data())) return false;
   for (int k = 0; k < nb; ++k) {
-    if (ptr[k] == nullptr) continue;
+    if (s->ptr[k] == nullptr) continue;
     const ParameterBlock& b = problem.parameter(blocks[k]);
-    Eigen::MatrixXd j(m, b.TangentSize());
+    Eigen::MatrixXd& j = s->jac[s->pos.size()];
+    j.resize(m, b.TangentSize());
     for (int c = 0, f = 0; c < b.size; ++c) {
-      if (!b.IsFixed(c)) j.col(f++) = full[k].col(c);
+      if (!b.IsFixed(c)) j.col(f++) = s->full[k].col(c);
     }
-    jac.push_back(j);
-    pos.push_back(ordering.position(blocks[k]));
+    s->pos.push_back(ordering.position(blocks[k]));
   }
+  return true;
+}
+
+// trace(J Sigma J^T) of the row in *s (EvaluateRow with its Jacobians) over
+// the ordered blocks it touches.
+double Leverage(const Ordering& ordering, const BlockQr& qr, RowScratch* s) {
   double trace = 0.0;
-  for (size_t a = 0; a < jac.size(); ++a) {
-    for (size_t b = 0; b < jac.size(); ++b) {
-      const int pa = pos[a], pb = pos[b];
+  for (size_t a = 0; a < s->pos.size(); ++a) {
+    for (size_t b = 0; b < s->pos.size(); ++b) {
+      const int pa = s->pos[a], pb = s->pos[b];
       const double* block =
           qr.CovarianceBlock(std::min(pa, pb), std::max(pa, pb));
       if (block == nullptr) continue;
       const int sa = ordering.sizes()[std::min(pa, pb)];
       const int sb = ordering.sizes()[std::max(pa, pb)];
-      const Eigen::Map<const Eigen::MatrixXd> s(block, sa, sb);
-      // Sigma_ab with a the earlier block: J_a Sigma_ab J_b^T, or its
-      // transpose.
+      const Eigen::Map<const Eigen::MatrixXd> sigma(block, sa, sb);
+      // Sigma_ab with a the earlier block: trace(J_a Sigma_ab J_b^T), or
+      // with its transpose.
       if (pa <= pb) {
-        trace += (jac[a] * s * jac[b].transpose()).trace();
+        s->js.noalias() = s->jac[a] * sigma;
       } else {
-        trace += (jac[a] * s.transpose() * jac[b].transpose()).trace();
+        s->js.noalias() = s->jac[a] * sigma.transpose();
       }
+      trace += s->js.cwiseProduct(s->jac[b]).sum();
     }
   }
   return trace;
@@ -131,21 +153,23 @@ FitReport MakeFitReport(const LeastSquares& problem, const Ordering& ordering,
   const int n = problem.num_residual_blocks();
   std::vector<double> chi2(n, 0.0), leverage(n, 0.0);
   std::vector<char> evaluated(n, 0);
-  ParallelFor(ordering.partition().num_threads, ordering.num_parts(),
-              [&](int p) {
-                std::vector<double> r;
-                for (int i : ordering.part_residuals(p)) {
-                  const ResidualBlock& res = problem.residual(i);
-                  if (!res.active) continue;
-                  r.resize(res.cost->num_residuals());
-                  if (!problem.Evaluate(i, r.data(), nullptr)) continue;
-                  evaluated[i] = 1;
-                  for (double v : r) chi2[i] += v * v;
-                  if (qr != nullptr) {
-                    leverage[i] = Leverage(problem, ordering, *qr, i);
-                  }
-                }
-              });
+  ParallelFor(
+      ordering.partition().num_threads, ordering.num_parts(), [&](int p) {
+        RowScratch s;
+        for (int i : ordering.part_residuals(p)) {
+          const ResidualBlock& res = problem.residual(i);
+          if (!res.active) continue;
+          // One evaluation gives both; without Jacobians where
+          // they cannot be had (no leverage then).
+          const bool with_j =
+              qr != nullptr && EvaluateRow(problem, ordering, i, true, &s);
+          if (!with_j && !EvaluateRow(problem, ordering, i, false, &s))
+            continue;
+          evaluated[i] = 1;
+          for (double v : s.r) chi2[i] += v * v;
+          if (with_j) leverage[i] = Leverage(ordering, *qr, &s);
+        }
+      });
   // The tail's residuals (the shared calibration's priors) are every
   // rank's: counted on rank 0 only.
   const Exchange* exchange = ordering.exchange();
