@@ -11,6 +11,9 @@ namespace {
 
 using ConstMap = Eigen::Map<const Eigen::MatrixXd>;
 
+// The largest block (a state, or a bias): Step's scratch.
+constexpr int kMaxBlockSize = 16;
+
 // The index of block b in the ascending list, which holds it.
 int IndexOf(const std::vector<int>& blocks, int b) {
   return static_cast<int>(std::lower_bound(blocks.begin(), blocks.end(), b) -
@@ -265,20 +268,33 @@ double WindowQr::PredictedDecrease() const {
 }
 
 void WindowQr::Step(Eigen::VectorXd* dx) const {
+  // Back-substitution R dx = -z, block row by block row from the last, in
+  // plain loops: the blocks are a few values wide, where Eigen's dispatch
+  // costs more than the arithmetic.
   dx->setZero(dim());
-  Eigen::Matrix<double, Eigen::Dynamic, 1, 0, 16, 1> rhs;
+  double* x = dx->data();
+  double rhs[kMaxBlockSize];
   for (int j = num_blocks() - 1; j >= 0; --j) {
     const Group& row = elim_[j].r_row;
     const int sj = sizes_[j];
-    const ConstMap a(row.a.data(), sj, row.width() + 1);
-    rhs = -a.col(row.width());
+    DCHECK_LE(sj, kMaxBlockSize);
+    const double* a = row.a.data();  // column-major sj x (width + 1)
+    const double* z = a + static_cast<size_t>(row.width()) * sj;
+    for (int i = 0; i < sj; ++i) rhs[i] = -z[i];
     for (size_t k = 1; k < row.blocks.size(); ++k) {
-      const int i = row.blocks[k];
-      rhs.noalias() -= a.middleCols(row.col[k], sizes_[i]) *
-                       dx->segment(offsets_[i], sizes_[i]);
+      const int b = row.blocks[k];
+      const double* xb = x + offsets_[b];
+      const double* r = a + static_cast<size_t>(row.col[k]) * sj;
+      for (int c = 0; c < sizes_[b]; ++c) {
+        for (int i = 0; i < sj; ++i) rhs[i] -= r[c * sj + i] * xb[c];
+      }
     }
-    dx->segment(offsets_[j], sj) =
-        a.leftCols(sj).triangularView<Eigen::Upper>().solve(rhs);
+    double* xj = x + offsets_[j];
+    for (int i = sj - 1; i >= 0; --i) {
+      double v = rhs[i];
+      for (int c = i + 1; c < sj; ++c) v -= a[c * sj + i] * xj[c];
+      xj[i] = v / a[i * sj + i];
+    }
   }
 }
 
@@ -293,18 +309,18 @@ Eigen::MatrixXd WindowQr::JointMarginalCovariance(
   for (int b : blocks) first = std::min(first, b);
   const int o = offsets_[first];
   const int d = dim() - o;
-  // Column c of T (d x cols, column-major) becomes column c of
-  // W = R^-T [E_b1 E_b2 ...], block by block: R^T is block lower
-  // triangular, so W_l = R_ll^-T (E_l - sum_{i<l} R_il^T W_i). A column of
-  // block b is zero above b, so its substitution starts at b.
-  std::vector<int> col_block;
-  for (int b : blocks) col_block.insert(col_block.end(), sizes_[b], b);
-  const int cols = static_cast<int>(col_block.size());
+  // T (d x cols) becomes W = R^-T [E_b1 E_b2 ...], block by block: R^T is
+  // block lower triangular, so W_l = R_ll^-T (E_l - sum_{i<l} R_il^T W_i).
+  // T is stored row by row, so that the inner loops run over the columns,
+  // independent of each other. (A column of block b stays zero above b.)
+  int cols = 0;
+  for (int b : blocks) cols += sizes_[b];
   solve_.assign(static_cast<size_t>(d) * cols, 0.0);
   double* t = solve_.data();
+  auto row_of = [&](int i) { return t + static_cast<size_t>(i) * cols; };
   for (int c = 0, k = 0; k < static_cast<int>(blocks.size()); ++k) {
     for (int i = 0; i < sizes_[blocks[k]]; ++i, ++c) {
-      t[static_cast<size_t>(c) * d + offsets_[blocks[k]] - o + i] = 1.0;
+      row_of(offsets_[blocks[k]] - o + i)[c] = 1.0;
     }
   }
   for (int l = first; l < num_blocks(); ++l) {
@@ -312,41 +328,40 @@ Eigen::MatrixXd WindowQr::JointMarginalCovariance(
     const int sl = sizes_[l];
     const double* a = row.a.data();  // column-major sl x (width + 1)
     const int tl = offsets_[l] - o;
-    for (int c = 0; c < cols; ++c) {
-      if (col_block[c] > l) continue;
-      double* w = t + static_cast<size_t>(c) * d + tl;
-      for (int i = 0; i < sl; ++i) {
-        double v = w[i];
-        for (int k = 0; k < i; ++k) v -= a[i * sl + k] * w[k];
-        w[i] = v / a[i * sl + i];
+    for (int i = 0; i < sl; ++i) {
+      double* wi = row_of(tl + i);
+      for (int k = 0; k < i; ++k) {
+        const double rki = a[i * sl + k];
+        const double* wk = row_of(tl + k);
+        for (int c = 0; c < cols; ++c) wi[c] -= rki * wk[c];
       }
+      const double rii = a[i * sl + i];
+      for (int c = 0; c < cols; ++c) wi[c] /= rii;
     }
     for (size_t k = 1; k < row.blocks.size(); ++k) {
       const int bi = row.blocks[k];
-      const int si = sizes_[bi];
       const int ti = offsets_[bi] - o;
       const double* r = a + static_cast<size_t>(row.col[k]) * sl;
-      for (int c = 0; c < cols; ++c) {
-        if (col_block[c] > l) continue;
-        const double* w = t + static_cast<size_t>(c) * d + tl;
-        double* out = t + static_cast<size_t>(c) * d + ti;
-        for (int p = 0; p < si; ++p) {
-          double v = 0.0;
-          for (int q = 0; q < sl; ++q) v += r[p * sl + q] * w[q];
-          out[p] -= v;
+      for (int p = 0; p < sizes_[bi]; ++p) {
+        double* out = row_of(ti + p);
+        for (int q = 0; q < sl; ++q) {
+          const double rpq = r[p * sl + q];
+          const double* wq = row_of(tl + q);
+          for (int c = 0; c < cols; ++c) out[c] -= rpq * wq[c];
         }
       }
     }
   }
-  Eigen::MatrixXd sigma(cols, cols);
-  for (int x = 0; x < cols; ++x) {
-    for (int y = x; y < cols; ++y) {
-      double v = 0.0;
-      const double* tx = t + static_cast<size_t>(x) * d;
-      const double* ty = t + static_cast<size_t>(y) * d;
-      for (int i = 0; i < d; ++i) v += tx[i] * ty[i];
-      sigma(x, y) = sigma(y, x) = v;
+  // Sigma = W^T W.
+  Eigen::MatrixXd sigma = Eigen::MatrixXd::Zero(cols, cols);
+  for (int i = 0; i < d; ++i) {
+    const double* wi = row_of(i);
+    for (int y = 0; y < cols; ++y) {
+      for (int x = 0; x <= y; ++x) sigma(x, y) += wi[x] * wi[y];
     }
+  }
+  for (int y = 0; y < cols; ++y) {
+    for (int x = 0; x < y; ++x) sigma(y, x) = sigma(x, y);
   }
   return sigma;
 }
