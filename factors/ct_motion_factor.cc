@@ -276,6 +276,24 @@ bool CtMotionCost::SetNoiseReference(double const* const* parameters) {
   return true;
 }
 
+bool CtMotionCost::MoveNoiseReference(double const* const* parameters,
+                                      double* residuals, bool* rewhitened) {
+  *rewhitened = false;
+  const CtMotionFactor::Whitening before = *whitening_;
+  if (!SetNoiseReference(parameters)) return false;
+  if (residuals == nullptr || !before.held) return true;
+  const Eigen::Matrix2d& a = before.sqrt_information;
+  const Eigen::Matrix2d& b = whitening_->sqrt_information;
+  // e_p from L e_p, back-substituted.
+  const double e2 = residuals[1] / a(1, 1);
+  const double e1 = (residuals[0] - a(0, 1) * e2) / a(0, 0);
+  if (!std::isfinite(e1) || !std::isfinite(e2)) return true;
+  residuals[0] = b(0, 0) * e1 + b(0, 1) * e2;
+  residuals[1] = b(1, 1) * e2;
+  *rewhitened = true;
+  return true;
+}
+
 ceres::CostFunction* CtState::CreateMotionCost(double dt, const double* noise) {
   return new CtMotionCost(dt, noise[0], noise[1]);
 }

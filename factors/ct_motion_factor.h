@@ -211,6 +211,10 @@ class CtMotionCost final : public ceres::CostFunction,
                              jacobians != nullptr ? jacobians[1] : nullptr);
   }
   bool SetNoiseReference(double const* const* parameters) override;
+  // r_p = L e_p under the previous reference becomes L' e_p (L upper
+  // triangular); the other residuals do not depend on it.
+  bool MoveNoiseReference(double const* const* parameters, double* residuals,
+                          bool* rewhitened) override;
 
   const CtMotionFactor& factor() const { return *factor_; }
 

@@ -18,6 +18,18 @@ class StateDependentNoise {
   // the cost takes them). False if it cannot be evaluated there (then the
   // previous reference stays).
   virtual bool SetNoiseReference(double const* const* parameters) = 0;
+  // SetNoiseReference, and residuals evaluated under the reference it
+  // replaces rewritten into those under the new one, as if the cost were
+  // evaluated again at the same point (the whitening is the only part of a
+  // residual that the reference moves; null: none). *rewhitened is false
+  // where the cost cannot (no earlier reference, say): evaluate it again
+  // then.
+  virtual bool MoveNoiseReference(double const* const* parameters,
+                                  double* residuals, bool* rewhitened) {
+    (void)residuals;
+    *rewhitened = false;
+    return SetNoiseReference(parameters);
+  }
 };
 
 }  // namespace fgs

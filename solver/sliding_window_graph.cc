@@ -87,12 +87,35 @@ bool SlidingWindow::Impl::HoldNoise(Factor* f) {
   if (f->kind != Factor::Kind::kMotion) return false;
   auto* held = dynamic_cast<StateDependentNoise*>(f->cost.get());
   if (held == nullptr) return false;
+  // Held at these values already?
+  bool same = f->noise_held;
+  size_t at = 0;
+  for (const Block* b : f->blocks) {
+    for (double v : b->x) {
+      same = same && at < f->noise_x.size() && v == f->noise_x[at];
+      ++at;
+    }
+  }
+  if (same) return true;
   params.resize(f->blocks.size());
   for (size_t k = 0; k < f->blocks.size(); ++k) {
     params[k] = f->blocks[k]->x.data();
   }
-  held->SetNoiseReference(params.data());
-  f->r_valid = false;
+  // The cache, if valid, was evaluated under the reference replaced here.
+  // (Where the noise cannot be held here, the previous reference stays,
+  // and with it the cached residual.)
+  bool rewhitened = false;
+  if (!held->MoveNoiseReference(params.data(),
+                                f->r_valid ? f->r_cache.data() : nullptr,
+                                &rewhitened)) {
+    return true;
+  }
+  f->r_valid = f->r_valid && rewhitened;
+  f->noise_x.clear();
+  for (const Block* b : f->blocks) {
+    f->noise_x.insert(f->noise_x.end(), b->x.begin(), b->x.end());
+  }
+  f->noise_held = true;
   return true;
 }
 

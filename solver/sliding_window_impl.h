@@ -127,6 +127,10 @@ struct Factor {
   // moves (Impl::Residual).
   std::vector<double> r_cache, x_cache;
   bool r_valid = false;
+  // A state-dependent noise's reference: the blocks' values it was last
+  // held at (Impl::HoldNoise), if it has been.
+  std::vector<double> noise_x;
+  bool noise_held = false;
   // A LinearFactor: its linearisation is exact everywhere.
   bool linear() const {
     return kind != Kind::kMotion && kind != Kind::kMeasurement;
@@ -246,8 +250,9 @@ struct SlidingWindow::Impl {
   // An error of a factor: a row's names its file and line.
   Status Fault(const Factor& f, const std::string& what) const;
   // A motion factor whose noise depends on the state holds it at the
-  // current point (factors/state_dependent_noise.h).
-  // False if it has no such noise.
+  // current point (factors/state_dependent_noise.h): nothing to do if it is
+  // held there already; the cached residual is rewhitened where the cost
+  // can, else dropped. False if it has no such noise.
   bool HoldNoise(Factor* f);
   // The window's cost at the current estimate (+infinity where a factor
   // cannot be evaluated), from each factor's cached residual where it is

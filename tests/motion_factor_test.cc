@@ -356,6 +356,53 @@ TEST(CtMotionFactor, HeldWhiteningIsTheReferencesAndOnlyThere) {
   EXPECT_EQ(r_again, r_held);
 }
 
+// Moving the reference rewrites a residual evaluated under the old one
+// into what evaluating again under the new one gives (the window reuses
+// its cached residuals so), at the point of evaluation and away from it;
+// without an earlier reference, or without residuals, it only moves it.
+TEST(CtMotionFactor, MovedReferenceRewhitensResidualsAsANewEvaluation) {
+  std::mt19937 rng(11);
+  const std::vector<double> xa = {1.0, 2.0, 5.0, 0.3, 0.2};
+  const std::vector<double> xb = CtPropagate(xa, 0.5);
+  CtMotionCost cost(0.5, 0.3, 0.02);
+  bool rewhitened = true;
+  {
+    const double* x[] = {xa.data(), xb.data()};
+    Eigen::VectorXd r(5);
+    r.setConstant(7.0);
+    ASSERT_TRUE(cost.MoveNoiseReference(x, r.data(), &rewhitened));
+    EXPECT_FALSE(rewhitened);  // there was no reference to rewrite from
+    EXPECT_EQ(r, Eigen::VectorXd::Constant(5, 7.0));
+  }
+  for (int trial = 0; trial < 4; ++trial) {
+    const std::vector<double> a = Perturb(xa, rng, 0.3);
+    std::vector<double> b = Perturb(xb, rng, 0.3);
+    b[2] += trial;  // other speeds: other lateral spreads
+    // At the new reference itself (trial 0, 2) or away from it.
+    const std::vector<double> ea = trial % 2 == 0 ? a : Perturb(a, rng, 0.2);
+    const std::vector<double> eb = trial % 2 == 0 ? b : Perturb(b, rng, 0.2);
+    Eigen::VectorXd r_old, r_new;
+    ASSERT_TRUE(Evaluate(cost, {ea, eb}, &r_old, nullptr));
+    const double* x[] = {a.data(), b.data()};
+    Eigen::VectorXd moved = r_old;
+    ASSERT_TRUE(cost.MoveNoiseReference(x, moved.data(), &rewhitened));
+    ASSERT_TRUE(rewhitened);
+    ASSERT_TRUE(Evaluate(cost, {ea, eb}, &r_new, nullptr));
+    EXPECT_GT((r_new - r_old).norm(), 1e-6 * r_new.norm());
+    EXPECT_LT((moved - r_new).cwiseAbs().maxCoeff(),
+              1e-12 * (1.0 + r_new.norm()));
+  }
+  // A reference that cannot be held is refused: neither it nor the
+  // residuals change.
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  const std::vector<double> bad(5, nan);
+  const double* x_bad[] = {bad.data(), bad.data()};
+  Eigen::VectorXd r = Eigen::VectorXd::Ones(5);
+  EXPECT_FALSE(cost.MoveNoiseReference(x_bad, r.data(), &rewhitened));
+  EXPECT_FALSE(rewhitened);
+  EXPECT_EQ(r, Eigen::VectorXd::Ones(5));
+}
+
 // Both speeds exactly zero, and the end state equal to the start: the
 // lateral variance is then the product term alone. Finite residual and
 // Jacobian, no NaN.

@@ -526,12 +526,13 @@ TEST(SlidingWindow, InputFaultsNameTheLine) {
   EXPECT_FALSE(invalid.Process().ok());
 }
 
-TEST(SlidingWindow, CeresSolverAgreesWithSquareRoot) {
-  Problem p = LoadScenario("radar");
+void ExpectCeresAgreesWithSquareRoot(const std::string& scenario, int window,
+                                     double tol) {
+  Problem p = LoadScenario(scenario);
   Simulation sim;
   ASSERT_TRUE(Simulate(p.setup, 20.0, 3, &sim).ok());
   p.rows = sim.rows;
-  WindowOptions a = Count(8);
+  WindowOptions a = Count(window);
   a.linearization_tolerance = 1e-9;
   a.max_iterations = 30;
   WindowOptions b = a;
@@ -539,9 +540,22 @@ TEST(SlidingWindow, CeresSolverAgreesWithSquareRoot) {
   const WindowRun ra = RunWindow(p, a), rb = RunWindow(p, b);
   ASSERT_EQ(ra.filtered.size(), rb.filtered.size());
   for (size_t k = 0; k < ra.filtered.size(); ++k) {
-    ExpectNear(ra.filtered[k].x, rb.filtered[k].x, 1e-6, "x");
-    ExpectNear(ra.filtered[k].P, rb.filtered[k].P, 1e-6, "P");
+    ExpectNear(ra.filtered[k].x, rb.filtered[k].x, tol, "x");
+    ExpectNear(ra.filtered[k].P, rb.filtered[k].P, tol, "P");
   }
+}
+
+TEST(SlidingWindow, CeresSolverAgreesWithSquareRoot) {
+  ExpectCeresAgreesWithSquareRoot("radar", 8, 1e-6);
+}
+
+// With the ct motion factor's state-dependent noise (held at each
+// iterate, its cached residuals rewhitened as the reference moves). Ceres
+// solves each step with the noise held where the step starts, the
+// square-root path to the point that holds it at itself: they differ by
+// that, about 2e-6 here.
+TEST(SlidingWindow, CeresSolverAgreesWithSquareRootOnTurns) {
+  ExpectCeresAgreesWithSquareRoot("turn", 10, 1e-5);
 }
 
 // --- Nonlinear: NEES over simulated runs -------------------------------------
