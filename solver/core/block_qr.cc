@@ -571,7 +571,7 @@ double BlockQr::SquaredZ() const {
 }
 
 void BlockQr::Substitute(const Part& part, const Eigen::VectorXd& rhs,
-                         Eigen::VectorXd* dx) const {
+                         double sign, Eigen::VectorXd* dx) const {
   int max_size = 0;
   for (int j = part.begin; j < part.end; ++j)
     max_size = std::max(max_size, sizes_[j]);
@@ -579,7 +579,7 @@ void BlockQr::Substitute(const Part& part, const Eigen::VectorXd& rhs,
   for (int j = part.end - 1; j >= part.begin; --j) {
     const int sj = sizes_[j];
     auto h = work.head(sj);
-    h = rhs.segment(offsets_[j], sj);
+    h = sign * rhs.segment(offsets_[j], sj);
     for (int e = 1; e < RowEntries(j); ++e) {
       const int i = EntryAt(j, e).block;
       h.noalias() -= EntryMatrix(j, e) * dx->segment(offsets_[i], sizes_[i]);
@@ -592,10 +592,9 @@ void BlockQr::Substitute(const Part& part, const Eigen::VectorXd& rhs,
 Eigen::VectorXd BlockQr::Step() const {
   CHECK(factorized_);
   Eigen::VectorXd dx = Eigen::VectorXd::Zero(dim());
-  const Eigen::VectorXd minus_z = -z_;
-  Substitute(parts_.back(), minus_z, &dx);
+  Substitute(parts_.back(), z_, -1.0, &dx);
   ParallelFor(num_threads_, num_parts() - 1,
-              [&](int s) { Substitute(parts_[s], minus_z, &dx); });
+              [&](int s) { Substitute(parts_[s], z_, -1.0, &dx); });
   return dx;
 }
 
@@ -717,9 +716,9 @@ Eigen::VectorXd BlockQr::SolveNormalOfRows(
   solve_rows(tail.begin, tail.end, nullptr);
   // R x = y: the tail, then the segments.
   Eigen::VectorXd x = Eigen::VectorXd::Zero(dim());
-  Substitute(tail, y, &x);
+  Substitute(tail, y, 1.0, &x);
   ParallelFor(num_threads_, parts - 1,
-              [&](int s) { Substitute(parts_[s], y, &x); });
+              [&](int s) { Substitute(parts_[s], y, 1.0, &x); });
   return x;
 }
 

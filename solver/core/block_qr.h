@@ -237,9 +237,9 @@ class BlockQr {
   // determined.
   bool Eliminate(Part* part, const double* damping, int* bad_block,
                  int* bad_component);
-  // R x = rhs over one part's blocks (x of the later blocks known), and the
-  // selected inverse over them.
-  void Substitute(const Part& part, const Eigen::VectorXd& rhs,
+  // R x = sign rhs over one part's blocks (x of the later blocks known), and
+  // the selected inverse over them.
+  void Substitute(const Part& part, const Eigen::VectorXd& rhs, double sign,
                   Eigen::VectorXd* x) const;
   void SelectedInverse(Part* part, std::vector<Eigen::MatrixXd>* covs) const;
   Eigen::Map<const Eigen::MatrixXd> EntryMatrix(int j, int e) const;
