@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "problems/output_file.h"
 
@@ -9,18 +10,50 @@ namespace fgs {
 namespace {
 
 // A value no sensor of the type can report (docs/formats.md, "Plausible
-// values"), or "": an angle beyond kMaxTurns turns, a range below zero, any
-// value beyond kMaxMagnitude (1e9 of the log's units: far beyond any drive,
-// and where double-precision residuals stop resolving the noise).
+// values"), or "": an angle beyond kMaxTurns turns, a range below what the
+// sensor can read (LowestRange), any value beyond kMaxMagnitude (1e9 of the
+// log's units: far beyond any drive, and where double-precision residuals
+// stop resolving the noise).
 constexpr double kMaxTurns = 4.0;
 constexpr double kMaxMagnitude = 1e9;
-std::string Implausible(const SensorTypeInfo& type, int i, double y) {
+// Standard deviations of the noise, and of an offset's prior, beyond which
+// a negative range is not a reading.
+constexpr double kRangeSigmas = 6.0;
+
+// The lowest range component i of the sensor can plausibly read: a range
+// row is y = (1 + k) |d| + b + e with |d| >= 0 and 1 + k > 0, so y may lie
+// below zero by the noise and by a negative offset b, down to the offset's
+// lowest plausible value less kRangeSigmas noise stds. -infinity where the
+// offset is free (estimated without a prior, or a random walk).
+double LowestRange(const SensorSpec& s, int i) {
+  const double noise = kRangeSigmas * std::sqrt(std::max(0.0, s.R(i, i)));
+  const ParameterSpec& b = s.bias;
+  if (!b.enabled()) return -noise;
+  if (b.model != ParameterModel::kConstant) {
+    return -std::numeric_limits<double>::infinity();
+  }
+  const double mean = b.value.size() > i ? b.value[i] : 0.0;
+  if (b.has_prior) {
+    return mean - kRangeSigmas * std::sqrt(std::max(0.0, b.prior_cov(i, i))) -
+           noise;
+  }
+  if (b.has_value) return mean - noise;  // held at its value
+  return -std::numeric_limits<double>::infinity();
+}
+
+std::string Implausible(const SensorSpec& s, int i, double y) {
+  const SensorTypeInfo& type = *s.type;
   if (type.is_angle[i] && std::abs(y) > kMaxTurns * 2.0 * M_PI) {
     return "is an angle beyond 4 turns (radians are expected)";
   }
   const std::string name = type.name;
   if ((name == "range" || (name == "range_bearing" && i == 0)) && y < 0.0) {
-    return "is a negative range";
+    const double lowest = LowestRange(s, i);
+    if (y < lowest) {
+      return "is a negative range beyond the sensor's noise and offset "
+             "(the lowest plausible reading is " +
+             FormatDouble(lowest) + ")";
+    }
   }
   if (std::abs(y) > kMaxMagnitude) return "is beyond 1e9 in magnitude";
   return "";
@@ -95,7 +128,7 @@ bool LogReader::Next(Measurement* m) {
                          std::string(f[2 + i]) + "' is not a finite number");
         return false;
       }
-      const std::string why = Implausible(*s.type, i, m->y[i]);
+      const std::string why = Implausible(s, i, m->y[i]);
       if (!why.empty()) {
         status_ = lines_.Error("value y" + std::to_string(i + 1) + " '" +
                                std::string(f[2 + i]) + "' of sensor '" +

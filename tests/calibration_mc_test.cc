@@ -121,9 +121,9 @@ TEST(CalibrationMonteCarlo, FarStartWithoutTruthIsUnbiasedAndHonest) {
   const auto start = std::chrono::steady_clock::now();
   std::map<std::string, std::vector<double>> z;  // "gnss.bias[0]" -> z
   std::map<std::string, double> max_std_ratio;   // posterior / prior std
-  int pairs = 0, within = 0, used = 0, unreadable = 0, unconverged = 0;
+  int pairs = 0, within = 0, used = 0, unconverged = 0;
   int scalars = 0, within_three = 0;  // each scalar estimate within 3 std
-  for (int i = 0; used < kSeeds && i < kSeeds + 10; ++i) {
+  for (int i = 0; i < kSeeds; ++i) {
     const testing::HardCase c = testing::MakeFarStartCase(kFirstSeed + i);
     SCOPED_TRACE(c.name);
     fgs::Setup setup;
@@ -143,12 +143,8 @@ TEST(CalibrationMonteCarlo, FarStartWithoutTruthIsUnbiasedAndHonest) {
     s = ReadLog(log_path, setup, &log.rows);
     std::remove(log_path.c_str());
     std::remove(dir.c_str());
-    // The simulator may draw a range below zero near a beacon, a row no
-    // sensor reports and ReadLog rejects (docs/formats.md): another seed.
-    if (!s.ok() && s.message().find("negative range") != std::string::npos) {
-      ++unreadable;
-      continue;
-    }
+    // (A range a little below zero near the radar is a reading: ReadLog
+    // takes it, docs/formats.md.)
     ++used;
     ASSERT_TRUE(s.ok()) << s.message();
     CalibrationResult result;
@@ -206,8 +202,7 @@ TEST(CalibrationMonteCarlo, FarStartWithoutTruthIsUnbiasedAndHonest) {
         name.c_str(), m.mean, 3.0 / std::sqrt(v.size()), m.std,
         max_std_ratio[name]);
   }
-  std::printf("  %.1f s for %d seeds (%d more left out: a negative range)\n",
-              Seconds(start), used, unreadable);
+  std::printf("  %.1f s for %d seeds\n", Seconds(start), used);
   std::printf("  %d of %d estimates within 3 reported std\n", within_three,
               scalars);
   EXPECT_GE(within_three, static_cast<int>(std::ceil(0.95 * scalars)));
