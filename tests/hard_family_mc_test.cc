@@ -21,6 +21,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <cstdlib>
 #include <map>
 #include <string>
 #include <vector>
@@ -241,20 +242,31 @@ constexpr int kSeeds = 50;
 // ~1 min of CPU) to stay within two minutes.
 constexpr int kPlazaSeeds = 25;
 
+// FGS_MC_FIRST_SEED and FGS_MC_SEEDS run other seeds, or more, by hand
+// (CTest runs the defaults).
+uint64_t FirstSeed() {
+  const char* v = getenv("FGS_MC_FIRST_SEED");
+  return v != nullptr ? std::strtoull(v, nullptr, 10) : kFirstSeed;
+}
+int NumSeeds(int default_seeds) {
+  const char* v = getenv("FGS_MC_SEEDS");
+  return v != nullptr ? std::max(1, std::atoi(v)) : default_seeds;
+}
+
 std::vector<HardCase> FamilyCases(const std::string& family) {
   std::vector<HardCase> cases;
+  const uint64_t first = FirstSeed();
   if (family == "plaza_like") {
-    for (int i = 0; i < kPlazaSeeds; ++i) {
-      auto [train, test] = testing::MakePlazaLikeCases(kFirstSeed + i);
+    for (int i = 0; i < NumSeeds(kPlazaSeeds); ++i) {
+      auto [train, test] = testing::MakePlazaLikeCases(first + i);
       cases.push_back(std::move(train));
       cases.push_back(std::move(test));
     }
     return cases;
   }
-  for (int i = 0; i < kSeeds; ++i) {
-    cases.push_back(family == "far_start"
-                        ? testing::MakeFarStartCase(kFirstSeed + i)
-                        : testing::MakeOutageCase(kFirstSeed + i));
+  for (int i = 0; i < NumSeeds(kSeeds); ++i) {
+    cases.push_back(family == "far_start" ? testing::MakeFarStartCase(first + i)
+                                          : testing::MakeOutageCase(first + i));
   }
   return cases;
 }
