@@ -34,7 +34,7 @@ struct MotionPrediction {
         Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
     Eigen::VectorXd r, step;
     RowMajor a, b, b_inv;
-    Eigen::FullPivLU<RowMajor> lu;
+    Eigen::PartialPivLU<RowMajor> lu;
   } scratch;
 };
 
