@@ -553,7 +553,7 @@ TEST(SlidingWindow, CeresSolverAgreesWithSquareRoot) {
 // iterate, its cached residuals rewhitened as the reference moves). Ceres
 // solves each step with the noise held where the step starts, the
 // square-root path to the point that holds it at itself: they differ by
-// that, about 2e-6 here.
+// that, well inside the tolerance.
 TEST(SlidingWindow, CeresSolverAgreesWithSquareRootOnTurns) {
   ExpectCeresAgreesWithSquareRoot("turn", 10, 1e-5);
 }
