@@ -28,17 +28,18 @@ namespace fgs {
 
 enum class BlockKind : uint8_t { kState, kWalkBias, kBias, kScale };
 
+// (Ordered so that it packs into 40 bytes: there is one per state.)
 struct ParameterBlock {
   double* data = nullptr;
   int size = 0;
-  bool constant = false;  // held whole (a calibrated value, a full truth)
-  uint32_t fixed = 0;     // components held (bit i: component i)
-  uint32_t angles = 0;    // angle components, wrapped after every step
+  uint32_t fixed = 0;   // components held (bit i: component i)
+  uint32_t angles = 0;  // angle components, wrapped after every step
   // For labels: what the block is, and where.
-  BlockKind kind = BlockKind::kState;
   int sensor = -1;  // biases and scales
   int source = 0;   // the log (LeastSquares::source_names)
-  double t = 0.0;   // states and random-walk biases
+  BlockKind kind = BlockKind::kState;
+  bool constant = false;  // held whole (a calibrated value, a full truth)
+  double t = 0.0;         // states and random-walk biases
 
   bool IsFixed(int i) const { return (fixed >> i) & 1u; }
   bool IsAngle(int i) const { return (angles >> i) & 1u; }
@@ -55,17 +56,18 @@ enum class ResidualKind : uint8_t {
   kScaleLogDet,  // a scale's marginal-likelihood term (solver/scale_log_det.h)
 };
 
+// (Ordered so that it packs into 48 bytes: there are about two per state.)
 struct ResidualBlock {
   std::unique_ptr<ceres::CostFunction> cost;
   const ceres::LossFunction* loss = nullptr;  // not owned; null: none
   StateDependentNoise* noise = nullptr;       // the cost, if it is one
-  ResidualKind kind = ResidualKind::kMeasurement;
   int sensor = -1;  // measurements, parameter priors, random walks
   int source = 0;   // the log
   int row = -1;     // measurements: the row's index in its log's rows
-  bool active = true;
   uint32_t first_block = 0;  // into LeastSquares' block list
   uint16_t num_blocks = 0;
+  ResidualKind kind = ResidualKind::kMeasurement;
+  bool active = true;
 };
 
 class LeastSquares {

@@ -175,6 +175,9 @@ void BlockQr::Restart(Part* part) {
     // they are seldom regrown and copied). made is reused from its start
     // whenever no made group is pending (NewGroup), and so stays small.
     part->r_data.reserve(part->data.size());
+    // At least a block and its successor in each block row of R (a motion
+    // factor's pattern), so that the entries seldom grow.
+    part->entries.reserve(2 * static_cast<size_t>(part->end - part->begin));
     return;
   }
   part->groups.resize(part->input_groups);
@@ -192,10 +195,13 @@ void BlockQr::Restart(Part* part) {
 int BlockQr::NewGroup(Part* part, const int* blocks, int num_blocks, int rows,
                       int width, bool made) {
   Group g;
+  DCHECK_LT(rows, 1 << 29);
   g.rows = rows;
   g.width = width;
   g.num_blocks = num_blocks;
-  g.blocks_at = part->group_blocks.size();
+  // (Four billion block indices would take 16 GB on their own.)
+  CHECK_LE(part->group_blocks.size(), std::numeric_limits<uint32_t>::max());
+  g.blocks_at = static_cast<uint32_t>(part->group_blocks.size());
   part->group_blocks.insert(part->group_blocks.end(), blocks,
                             blocks + num_blocks);
   g.made = made;

@@ -39,6 +39,7 @@
 #ifndef FGS_SOLVER_CORE_BLOCK_QR_H_
 #define FGS_SOLVER_CORE_BLOCK_QR_H_
 
+#include <cstdint>
 #include <string>
 #include <utility>
 #include <vector>
@@ -172,16 +173,18 @@ class BlockQr {
  private:
   // A group of rows over a few blocks: [J r] column-major, rows x (width + 1),
   // the columns of its blocks in ascending block order, in its part's data.
+  // (32 bytes: there are about three per block.)
   struct Group {
-    int rows = 0;
+    Group() : rows(0), direct(false), made(false) {}
+    int rows : 30;
+    bool direct : 1;  // a segment's rows on the tail alone
+    bool made : 1;    // made by a factorisation (else rows added)
     int width = 0;
     int num_blocks = 0;
     int next = -1;  // the next pending group of the same first block
     int tag = -1;
-    bool direct = false;   // a segment's rows on the tail alone
-    bool made = false;     // made by a factorisation (else rows added)
-    size_t blocks_at = 0;  // in group_blocks
-    size_t data_at = 0;    // in data, or made if made
+    uint32_t blocks_at = 0;  // in group_blocks
+    size_t data_at = 0;      // in data, or made if made
   };
   // One block of R's block row j: R_ji, size_j x size_i column-major.
   struct Entry {
