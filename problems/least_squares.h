@@ -61,9 +61,9 @@ struct ResidualBlock {
   std::unique_ptr<ceres::CostFunction> cost;
   const ceres::LossFunction* loss = nullptr;  // not owned; null: none
   StateDependentNoise* noise = nullptr;       // the cost, if it is one
-  int sensor = -1;  // measurements, parameter priors, random walks
-  int source = 0;   // the log
-  int row = -1;     // measurements: the row's index in its log's rows
+  int sensor = -1;           // measurements, parameter priors, random walks
+  int source = 0;            // the log
+  int row = -1;              // measurements: the row's index in its log's rows
   uint32_t first_block = 0;  // into LeastSquares' block list
   uint16_t num_blocks = 0;
   ResidualKind kind = ResidualKind::kMeasurement;
