@@ -76,8 +76,18 @@ def run_bench(build, max_log10, json_out):
         return json.load(f)["benchmarks"], " ".join(command[:2])
 
 
+WHOLE_PROCESS_RUNS = 3
+
+
+def median(values):
+    v = sorted(values)
+    n = len(v)
+    return v[n // 2] if n % 2 else 0.5 * (v[n // 2 - 1] + v[n // 2])
+
+
 def whole_process(build):
-    """fgs_smooth on 10^5 cv + gnss + radar states: wall, CPU, peak RSS."""
+    """fgs_smooth on 10^5 cv + gnss + radar states, WHOLE_PROCESS_RUNS times:
+    each run's (wall, user, system, peak RSS), in run order."""
     tmp = tempfile.mkdtemp(prefix="fgs_perf_")
     setup = RADAR_SETUP
     log = os.path.join(tmp, "log.csv")
@@ -92,21 +102,22 @@ def whole_process(build):
     # /usr/bin/time gives this child's own peak (RUSAGE_CHILDREN's is the
     # largest of every child so far: the benchmark's).
     times = os.path.join(tmp, "time.txt")
-    start = time.perf_counter()
-    done = subprocess.run(["/usr/bin/time", "-f", "%U %S %M", "-o", times] +
-                          smooth, stdout=subprocess.DEVNULL,
-                          stderr=subprocess.PIPE, text=True)
-    wall = time.perf_counter() - start
-    if done.returncode != 0:
-        fail("fgs_smooth failed: " + done.stderr.strip())
-    with open(times) as f:
-        user, system, max_kb = f.read().split()[-3:]
-    cpu = float(user) + float(system)
-    rss_mb = float(max_kb) / 1024.0
+    runs = []
+    for _ in range(WHOLE_PROCESS_RUNS):
+        start = time.perf_counter()
+        done = subprocess.run(["/usr/bin/time", "-f", "%U %S %M", "-o", times]
+                              + smooth, stdout=subprocess.DEVNULL,
+                              stderr=subprocess.PIPE, text=True)
+        wall = time.perf_counter() - start
+        if done.returncode != 0:
+            fail("fgs_smooth failed: " + done.stderr.strip())
+        with open(times) as f:
+            user, system, max_kb = f.read().split()[-3:]
+        runs.append((wall, float(user), float(system), float(max_kb) / 1024.0))
     for name in os.listdir(tmp):
         os.remove(os.path.join(tmp, name))
     os.rmdir(tmp)
-    return wall, cpu, rss_mb
+    return runs
 
 
 def table(benchmarks):
@@ -162,7 +173,7 @@ def main():
     else:
         json_out = a.json
     benchmarks, command = run_bench(a.build, a.max_log10, json_out)
-    wall, cpu, rss = whole_process(a.build)
+    runs = whole_process(a.build)
     load_after = os.getloadavg()
     if a.json is None:
         os.remove(json_out)
@@ -183,8 +194,14 @@ def main():
            ("; ".join(scaling) if scaling else "(not measured)") + ".",
            "",
            "Whole process, `fgs_smooth` on 10^5 cv + gnss + radar states "
-           "(read, solve, every covariance, write): %.2f s wall, %.2f s CPU, "
-           "peak RSS %.0f MB." % (wall, cpu, rss),
+           "(read, solve, every covariance, write), the median of %d runs: "
+           "%.2f s wall, %.2f s user and %.2f s system CPU, peak RSS %.0f MB "
+           "(each run's wall: %s s; the system time is mostly the kernel "
+           "zeroing fresh pages, and varies from run to run)." % (
+               len(runs), median([r[0] for r in runs]),
+               median([r[1] for r in runs]), median([r[2] for r in runs]),
+               median([r[3] for r in runs]),
+               ", ".join("%.2f" % r[0] for r in runs)),
            END]
     block = "\n".join(out)
     print(block)
