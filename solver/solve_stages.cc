@@ -1,5 +1,6 @@
 #include "solver/solve_stages.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
 
@@ -24,6 +25,10 @@ std::string Num(double v) {
 // speed offset held at 0 while the vehicle is parked) can leave a flat
 // valley that the steps creep along (docs/solver.md, "Two stages").
 constexpr double kStatesSettled = 1.0;
+// Nor does it run past this many iterations: where the held calibration
+// leaves no point that settles, the decrement never falls to 1, and the
+// joint stage does better from wherever the first has got to.
+constexpr int kStatesIterations = 50;
 
 // One stage: the core from the current values (after Ceres, with it);
 // decrement_tolerance > 0 replaces the core's convergence tolerance.
@@ -126,8 +131,10 @@ Status SolveInStages(LeastSquares* problem, const std::vector<int>& first,
   result->initial_cost = cost;
   std::unique_ptr<BlockQr> qr;
   if (!first.empty() && first.size() != all.size()) {
+    StagedSolveOptions states = options;
+    states.max_iterations = std::min(options.max_iterations, kStatesIterations);
     FGS_RETURN_IF_ERROR(Stage(problem, first, "solving the states",
-                              kStatesSettled, options, result, &qr));
+                              kStatesSettled, states, result, &qr));
   }
   FGS_RETURN_IF_ERROR(
       Stage(problem, all, "solving", 0.0, options, result, &qr));

@@ -24,6 +24,7 @@
 #include "problems/trajectory.h"
 #include "solver/batch_smoother.h"
 #include "solver/calibrator.h"
+#include "tests/hard_families.h"
 #include "tests/test_util.h"
 
 namespace fgs {
@@ -217,6 +218,27 @@ TEST(HardCase, StatesStageStopsOnceSettledAndTheJointStageConverges) {
   ASSERT_TRUE(s.ok()) << s.message();
   ASSERT_TRUE(r.converged) << r.message;
   EXPECT_LT(r.iterations, 120);
+}
+
+// A held calibration that leaves no settled point: far_start seed 1056 of
+// the hard families' simulator, whose first stage crept until the stage's
+// ceiling of 200 (docs/solver.md, "Two stages"). The first stage ends at
+// 50, and the joint stage converges from there.
+TEST(HardCase, StatesStageEndsAtItsCapWhereItCannotSettle) {
+  const testing::HardCase hard = testing::MakeFarStartCase(1056);
+  fgs::Setup setup;
+  Status s = ParseSetup(hard.setup_yaml, "setup.yaml", &setup);
+  ASSERT_TRUE(s.ok()) << s.message();
+  const std::string log = testing::MakeTempDir() + "/log.csv";
+  testing::WriteText(log, hard.log_csv);
+  std::vector<Measurement> rows;
+  s = ReadLog(log, setup, &rows);
+  ASSERT_TRUE(s.ok()) << s.message();
+  SmootherResult r;
+  s = SmoothLog(setup, rows, log, {}, &r);
+  ASSERT_TRUE(s.ok()) << s.message();
+  ASSERT_TRUE(r.converged) << r.message;
+  EXPECT_LT(r.iterations, 250);
 }
 
 }  // namespace
