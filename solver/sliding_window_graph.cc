@@ -87,16 +87,7 @@ bool SlidingWindow::Impl::HoldNoise(Factor* f) {
   if (f->kind != Factor::Kind::kMotion) return false;
   auto* held = dynamic_cast<StateDependentNoise*>(f->cost.get());
   if (held == nullptr) return false;
-  // Held at these values already?
-  bool same = f->noise_held;
-  size_t at = 0;
-  for (const Block* b : f->blocks) {
-    for (double v : b->x) {
-      same = same && at < f->noise_x.size() && v == f->noise_x[at];
-      ++at;
-    }
-  }
-  if (same) return true;
+  if (f->IsAt(f->noise_x)) return true;  // held here already
   params.resize(f->blocks.size());
   for (size_t k = 0; k < f->blocks.size(); ++k) {
     params[k] = f->blocks[k]->x.data();
@@ -111,34 +102,36 @@ bool SlidingWindow::Impl::HoldNoise(Factor* f) {
     return true;
   }
   f->r_valid = f->r_valid && rewhitened;
-  f->noise_x.clear();
-  for (const Block* b : f->blocks) {
-    f->noise_x.insert(f->noise_x.end(), b->x.begin(), b->x.end());
-  }
-  f->noise_held = true;
+  f->CopyValues(&f->noise_x);
   return true;
+}
+
+bool Factor::IsAt(const std::vector<double>& values) const {
+  size_t at = 0;
+  for (const Block* b : blocks) {
+    for (double v : b->x) {
+      if (at >= values.size() || v != values[at++]) return false;
+    }
+  }
+  return at == values.size();
+}
+
+void Factor::CopyValues(std::vector<double>* values) const {
+  values->clear();
+  for (const Block* b : blocks) {
+    values->insert(values->end(), b->x.begin(), b->x.end());
+  }
 }
 
 void SlidingWindow::Impl::CacheResidual(Factor* f, const double* r) {
   f->r_cache.assign(r, r + f->cost->num_residuals());
-  f->x_cache.clear();
-  for (const Block* b : f->blocks) {
-    f->x_cache.insert(f->x_cache.end(), b->x.begin(), b->x.end());
-  }
+  f->CopyValues(&f->x_cache);
   f->r_valid = true;
 }
 
 const double* SlidingWindow::Impl::Residual(Factor* f) {
-  if (f->r_valid) {
-    // Still at the point it was evaluated at? (Compared value by value, so
-    // that no writer of a block's x has to remember to clear it.)
-    bool same = true;
-    size_t at = 0;
-    for (const Block* b : f->blocks) {
-      for (double v : b->x) same = same && v == f->x_cache[at++];
-    }
-    if (same) return f->r_cache.data();
-  }
+  // Still at the point it was evaluated at?
+  if (f->r_valid && f->IsAt(f->x_cache)) return f->r_cache.data();
   params.resize(f->blocks.size());
   for (size_t k = 0; k < f->blocks.size(); ++k) {
     params[k] = f->blocks[k]->x.data();

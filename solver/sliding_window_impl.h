@@ -128,9 +128,14 @@ struct Factor {
   std::vector<double> r_cache, x_cache;
   bool r_valid = false;
   // A state-dependent noise's reference: the blocks' values it was last
-  // held at (Impl::HoldNoise), if it has been.
+  // held at (Impl::HoldNoise); empty until it has been.
   std::vector<double> noise_x;
-  bool noise_held = false;
+  // Whether the blocks' values are `values` (in block order), compared
+  // value by value, so that no writer of a block's x has to remember to
+  // clear a cache.
+  bool IsAt(const std::vector<double>& values) const;
+  // The blocks' values, in block order.
+  void CopyValues(std::vector<double>* values) const;
   // A LinearFactor: its linearisation is exact everywhere.
   bool linear() const {
     return kind != Kind::kMotion && kind != Kind::kMeasurement;

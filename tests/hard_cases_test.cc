@@ -25,6 +25,7 @@
 #include "solver/batch_smoother.h"
 #include "solver/calibrator.h"
 #include "tests/hard_families.h"
+#include "tests/test_problems.h"
 #include "tests/test_util.h"
 
 namespace fgs {
@@ -225,14 +226,11 @@ TEST(HardCase, StatesStageStopsOnceSettledAndTheJointStageConverges) {
 // ceiling of 200 (docs/solver.md, "Two stages"). The first stage ends at
 // 50, and the joint stage converges from there.
 TEST(HardCase, StatesStageEndsAtItsCapWhereItCannotSettle) {
-  const testing::HardCase hard = testing::MakeFarStartCase(1056);
   fgs::Setup setup;
-  Status s = ParseSetup(hard.setup_yaml, "setup.yaml", &setup);
-  ASSERT_TRUE(s.ok()) << s.message();
-  const std::string log = testing::MakeTempDir() + "/log.csv";
-  testing::WriteText(log, hard.log_csv);
   std::vector<Measurement> rows;
-  s = ReadLog(log, setup, &rows);
+  std::string log;
+  Status s = testing::ReadHardCase(testing::MakeFarStartCase(1056),
+                                   testing::MakeTempDir(), &setup, &rows, &log);
   ASSERT_TRUE(s.ok()) << s.message();
   SmootherResult r;
   s = SmoothLog(setup, rows, log, {}, &r);

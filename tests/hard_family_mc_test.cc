@@ -34,6 +34,7 @@
 #include "problems/trajectory.h"
 #include "solver/batch_smoother.h"
 #include "tests/hard_families.h"
+#include "tests/test_problems.h"
 #include "tests/test_util.h"
 
 namespace fgs {
@@ -115,20 +116,15 @@ CaseRun RunCase(const HardCase& c, const std::string& dir) {
   run.name = c.name;
   const auto start = std::chrono::steady_clock::now();
   Setup setup;
-  Status s = ParseSetup(c.setup_yaml, c.name + "/setup.yaml", &setup);
-  if (!s.ok()) {
-    run.error = "setup: " + s.message();
-    return run;
-  }
-  const std::string log_path = dir + "/log.csv";
-  const std::string truth_path = dir + "/truth.csv";
-  testing::WriteText(log_path, c.log_csv);
-  testing::WriteText(truth_path, c.truth_csv);
   std::vector<Measurement> rows;
-  if (s = ReadLog(log_path, setup, &rows); !s.ok()) {
-    run.error = "log: " + s.message();
+  std::string log_path;
+  Status s = testing::ReadHardCase(c, dir, &setup, &rows, &log_path);
+  if (!s.ok()) {
+    run.error = s.message();
     return run;
   }
+  const std::string truth_path = dir + "/truth.csv";
+  testing::WriteText(truth_path, c.truth_csv);
   StateTable truth;
   if (s = ReadStateTable(truth_path, setup.state_dim(), &truth); !s.ok()) {
     run.error = "truth: " + s.message();

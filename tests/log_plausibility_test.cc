@@ -12,37 +12,35 @@
 namespace fgs {
 namespace {
 
-Status Read(const std::string& rows) {
+// Reads a log of `csv` (its header and rows) with a cv setup of these
+// sensors (YAML lines under `sensors:`).
+Status ReadWith(const std::string& sensors, const std::string& csv) {
   Setup setup;
-  EXPECT_TRUE(
-      ParseSetup("state: cv\nmotion: {q: 1}\n"
-                 "prior: {t: 0, mean: [0, 0, 0, 0], std: [1, 1, 1, 1]}\n"
-                 "sensors:\n"
-                 "  radar: {type: range_bearing, position: [0, 0], "
-                 "std: [0.5, 0.01]}\n"
-                 "  gnss: {type: gnss_position, std: [1, 1]}\n",
-                 "s.yaml", &setup)
-          .ok());
+  const Status parsed = ParseSetup(
+      "state: cv\nmotion: {q: 1}\n"
+      "prior: {t: 0, mean: [0, 0, 0, 0], std: [1, 1, 1, 1]}\n"
+      "sensors:\n" +
+          sensors,
+      "s.yaml", &setup);
+  EXPECT_TRUE(parsed.ok()) << parsed.message();
   const std::string path = testing::MakeTempDir() + "/log.csv";
-  testing::WriteText(path, "t,sensor,y1,y2\n" + rows);
+  testing::WriteText(path, csv);
   std::vector<Measurement> out;
   return ReadLog(path, setup, &out);
 }
 
+Status Read(const std::string& rows) {
+  return ReadWith(
+      "  radar: {type: range_bearing, position: [0, 0], std: [0.5, 0.01]}\n"
+      "  gnss: {type: gnss_position, std: [1, 1]}\n",
+      "t,sensor,y1,y2\n" + rows);
+}
+
+// A beacon with a noise std of 0.1 and this bias entry (", bias: {...}").
 Status ReadRange(const std::string& bias, const std::string& rows) {
-  Setup setup;
-  EXPECT_TRUE(
-      ParseSetup("state: cv\nmotion: {q: 1}\n"
-                 "prior: {t: 0, mean: [0, 0, 0, 0], std: [1, 1, 1, 1]}\n"
-                 "sensors:\n"
-                 "  beacon: {type: range, position: [0, 0], std: 0.1" +
-                     bias + "}\n",
-                 "s.yaml", &setup)
-          .ok());
-  const std::string path = testing::MakeTempDir() + "/log.csv";
-  testing::WriteText(path, "t,sensor,y1\n" + rows);
-  std::vector<Measurement> out;
-  return ReadLog(path, setup, &out);
+  return ReadWith(
+      "  beacon: {type: range, position: [0, 0], std: 0.1" + bias + "}\n",
+      "t,sensor,y1\n" + rows);
 }
 
 // y = (1 + k) |d| + b + e: a negative offset, and the noise, let a range

@@ -9,6 +9,7 @@
 #include "factors/cv_motion_factor.h"
 #include "gtest/gtest.h"
 #include "problems/output_file.h"
+#include "tests/test_util.h"
 
 namespace fgs::testing {
 
@@ -100,6 +101,17 @@ std::set<int> CorruptRows(const Setup& setup, uint64_t seed, double fraction,
     corrupted.insert(static_cast<int>(i));
   }
   return corrupted;
+}
+
+Status ReadHardCase(const HardCase& c, const std::string& dir, Setup* setup,
+                    std::vector<Measurement>* rows, std::string* log_path) {
+  Status s = ParseSetup(c.setup_yaml, c.name + "/setup.yaml", setup);
+  if (!s.ok()) return Status::Error("setup: " + s.message());
+  *log_path = dir + "/log.csv";
+  WriteText(*log_path, c.log_csv);
+  s = ReadLog(*log_path, *setup, rows);
+  if (!s.ok()) return Status::Error("log: " + s.message());
+  return Status::Ok();
 }
 
 }  // namespace fgs::testing

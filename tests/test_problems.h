@@ -1,16 +1,19 @@
 // Simulated problems that several tests share: random linear cv + gnss logs
-// (the Kalman filter is then the exact answer) and gross errors injected
-// into a log.
+// (the Kalman filter is then the exact answer), gross errors injected into
+// a log, and the hard families' cases read as fgs reads them.
 
 #ifndef FGS_TESTS_TEST_PROBLEMS_H_
 #define FGS_TESTS_TEST_PROBLEMS_H_
 
 #include <cstdint>
 #include <set>
+#include <string>
 #include <vector>
 
 #include "problems/log.h"
 #include "problems/setup.h"
+#include "problems/status.h"
+#include "tests/hard_families.h"
 
 namespace fgs::testing {
 
@@ -37,6 +40,12 @@ LinearProblem MakeLinearProblem(uint64_t seed, int num_sensors, int num_rows);
 // Returns the indices of the rows moved.
 std::set<int> CorruptRows(const Setup& setup, uint64_t seed, double fraction,
                           double sigmas, std::vector<Measurement>* rows);
+
+// A hard case's setup, parsed, and its log, written to dir/log.csv (its
+// path in *log_path) and read back with ReadLog. An error names which of
+// the two failed ("setup: ...", "log: ...").
+Status ReadHardCase(const HardCase& c, const std::string& dir, Setup* setup,
+                    std::vector<Measurement>* rows, std::string* log_path);
 
 }  // namespace fgs::testing
 
