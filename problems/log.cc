@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
 #include <limits>
 
 #include "problems/output_file.h"
@@ -50,9 +51,11 @@ std::string Implausible(const SensorSpec& s, int i, double y) {
   if ((name == "range" || (name == "range_bearing" && i == 0)) && y < 0.0) {
     const double lowest = LowestRange(s, i);
     if (y < lowest) {
+      char floor[32];  // to 6 digits: 6 * 0.1 reads -0.6
+      std::snprintf(floor, sizeof(floor), "%.6g", lowest);
       return "is a negative range beyond the sensor's noise and offset "
              "(the lowest plausible reading is " +
-             FormatDouble(lowest) + ")";
+             std::string(floor) + ")";
     }
   }
   if (std::abs(y) > kMaxMagnitude) return "is beyond 1e9 in magnitude";

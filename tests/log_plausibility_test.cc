@@ -55,7 +55,7 @@ TEST(LogPlausibility, NegativeRangesWithinTheOffsetAndTheNoiseAreReadings) {
   EXPECT_TRUE(ReadRange(prior, "1,beacon,-2.1\n").ok());
   const Status s = ReadRange(prior, "1,beacon,-2.3\n");
   ASSERT_FALSE(s.ok());
-  EXPECT_NE(s.message().find("lowest plausible reading is -2.2"),
+  EXPECT_NE(s.message().find("lowest plausible reading is -2.2)"),
             std::string::npos)
       << s.message();
   // Held at -1: down to -1.6.
@@ -84,7 +84,7 @@ TEST(LogPlausibility, ImpossibleValuesNameTheLineAndTheValue) {
   EXPECT_NE(s.message().find("log.csv:2: value y1 '-3.5'"), std::string::npos)
       << s.message();
   EXPECT_NE(s.message().find("negative range"), std::string::npos);
-  EXPECT_NE(s.message().find("lowest plausible reading is -3"),
+  EXPECT_NE(s.message().find("lowest plausible reading is -3)"),
             std::string::npos)
       << s.message();
   // Within the noise: a reading near the sensor.
