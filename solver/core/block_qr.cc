@@ -311,8 +311,8 @@ void BlockQr::AddRows(const std::vector<int>& blocks,
   }
 }
 
-bool BlockQr::Eliminate(Part* part, const double* damping, int* bad_block,
-                        int* bad_component) {
+bool BlockQr::Eliminate(Part* part, const double* damping, double damping_scale,
+                        int* bad_block, int* bad_component) {
   part->entries.clear();
   part->r_data.clear();
   // Its rows on the tail alone first, then what eliminating leaves there.
@@ -357,7 +357,9 @@ bool BlockQr::Eliminate(Part* part, const double* damping, int* bad_block,
     };
     int row = 0;
     if (damping != nullptr) {
-      for (int c = 0; c < sj; ++c) at(c, c) = damping[offsets_[j] + c];
+      for (int c = 0; c < sj; ++c) {
+        at(c, c) = damping_scale * damping[offsets_[j] + c];
+      }
       row = sj;
     }
     for (int g = head_[j]; g >= 0; g = part->groups[g].next) {
@@ -454,7 +456,7 @@ bool BlockQr::Eliminate(Part* part, const double* damping, int* bad_block,
 }
 
 bool BlockQr::Factorize(const double* damping, int* bad_block,
-                        int* bad_component) {
+                        int* bad_component, double damping_scale) {
   CHECK(!rows_released_);
   Seal();
   factorized_ = false;
@@ -463,7 +465,8 @@ bool BlockQr::Factorize(const double* damping, int* bad_block,
   std::vector<int> bad(segments, -1), component(segments, 0);
   ParallelFor(num_threads_, segments, [&](int s) {
     Restart(&parts_[s]);
-    if (!Eliminate(&parts_[s], damping, &bad[s], &component[s])) {
+    if (!Eliminate(&parts_[s], damping, damping_scale, &bad[s],
+                   &component[s])) {
       CHECK_GE(bad[s], 0);
     }
   });
@@ -484,7 +487,7 @@ bool BlockQr::Factorize(const double* damping, int* bad_block,
   StackOnTail();
   Part* tail = &parts_.back();
   int tail_bad = -1, tail_component = 0;
-  if (!Eliminate(tail, damping, &tail_bad, &tail_component)) {
+  if (!Eliminate(tail, damping, damping_scale, &tail_bad, &tail_component)) {
     if (bad_block != nullptr) *bad_block = tail_bad;
     if (bad_component != nullptr) *bad_component = tail_component;
     return false;

@@ -112,15 +112,17 @@ class BlockQr {
   // Clear.
   void ReleaseRows();
 
-  // Factorises the rows added, with the damping rows diag(damping) (dim()
-  // values; null: none). May be called again, with another damping. Fails,
-  // with *bad_block and *bad_component (if given) naming it, when block j is
-  // not determined by the rows (a diagonal of R_jj below 1e-9 of its
-  // column's norm in the stack, or 1e-12 of its norm over all rows). With
-  // an exchange, the block may be another rank's: failed_rank() holds it,
-  // and *bad_block is -1 on every other rank (a tail block: every rank's).
+  // Factorises the rows added, with the damping rows damping_scale *
+  // diag(damping) (dim() values; null: none; the scale saves the caller a
+  // dim()-sized vector per damping). May be called again, with another
+  // damping. Fails, with *bad_block and *bad_component (if given) naming
+  // it, when block j is not determined by the rows (a diagonal of R_jj
+  // below 1e-9 of its column's norm in the stack, or 1e-12 of its norm over
+  // all rows). With an exchange, the block may be another rank's:
+  // failed_rank() holds it, and *bad_block is -1 on every other rank (a
+  // tail block: every rank's).
   bool Factorize(const double* damping = nullptr, int* bad_block = nullptr,
-                 int* bad_component = nullptr);
+                 int* bad_component = nullptr, double damping_scale = 1.0);
   int failed_rank() const { return failed_rank_; }
 
   // The step dx = -R^-1 z (of the damped problem, if it was damped).
@@ -238,8 +240,8 @@ class BlockQr {
   void Restart(Part* part);
   // Eliminates the part's blocks; false, naming the block, if one is not
   // determined.
-  bool Eliminate(Part* part, const double* damping, int* bad_block,
-                 int* bad_component);
+  bool Eliminate(Part* part, const double* damping, double damping_scale,
+                 int* bad_block, int* bad_component);
   // R x = sign rhs over one part's blocks (x of the later blocks known), and
   // the selected inverse over them.
   void Substitute(const Part& part, const Eigen::VectorXd& rhs, double sign,

@@ -173,6 +173,19 @@ void Ordering::SumParts(int k, const std::vector<double>& per_part,
 }
 
 double Ordering::SquaredNorm(const Eigen::VectorXd& v) const {
+  return PartwiseSum(
+      [&](int at, int n) { return v.segment(at, n).squaredNorm(); });
+}
+
+double Ordering::SquaredNorm(const Eigen::VectorXd& v,
+                             const Eigen::VectorXd& w) const {
+  return PartwiseSum([&](int at, int n) {
+    return v.segment(at, n).cwiseProduct(w.segment(at, n)).squaredNorm();
+  });
+}
+
+double Ordering::PartwiseSum(
+    const std::function<double(int at, int n)>& of_part) const {
   const int segments = num_parts() - 1;
   auto begin = [&](int p) {
     return p < segments ? partition_.segment_begin[p] : partition_.tail_begin;
@@ -180,8 +193,7 @@ double Ordering::SquaredNorm(const Eigen::VectorXd& v) const {
   std::vector<double> per_part(num_parts(), 0.0);
   for (int p = 0; p < num_parts(); ++p) {
     const int end = p < segments ? begin(p + 1) : num_blocks();
-    per_part[p] = v.segment(offset(begin(p)), offset(end) - offset(begin(p)))
-                      .squaredNorm();
+    per_part[p] = of_part(offset(begin(p)), offset(end) - offset(begin(p)));
   }
   double sum = 0.0;
   SumParts(1, per_part, &sum);

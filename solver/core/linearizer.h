@@ -6,6 +6,7 @@
 #ifndef FGS_SOLVER_CORE_LINEARIZER_H_
 #define FGS_SOLVER_CORE_LINEARIZER_H_
 
+#include <functional>
 #include <vector>
 
 #include "Eigen/Core"
@@ -65,10 +66,16 @@ class Ordering {
   // k values per part (num_parts() x k, the tail last) summed over every
   // rank's parts, in order, into out (k values).
   void SumParts(int k, const std::vector<double>& per_part, double* out) const;
-  // |v|^2 for v in ordering offsets, part by part over every rank's.
+  // |v|^2 for v in ordering offsets, part by part over every rank's; and
+  // |diag(w) v|^2 (no dim()-sized temporary).
   double SquaredNorm(const Eigen::VectorXd& v) const;
+  double SquaredNorm(const Eigen::VectorXd& v, const Eigen::VectorXd& w) const;
 
  private:
+  // The sum of of_part(offset, size) over the parts' value ranges, as
+  // SumParts sums.
+  double PartwiseSum(const std::function<double(int at, int n)>& of_part) const;
+
   BlockPartition partition_;
   std::vector<std::vector<int>> part_residuals_;
   std::vector<int> blocks_;

@@ -45,8 +45,9 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
   *summary = TrustRegionSummary();
   if (factorization != nullptr) factorization->reset();
   const int dim = ordering.dim();
-  Eigen::VectorXd d2 = Eigen::VectorXd::Zero(dim);
-  Eigen::VectorXd damping(dim);
+  // The columns' scale D (the largest column norm of J seen): the damping
+  // rows are sqrt(lambda) D.
+  Eigen::VectorXd scale = Eigen::VectorXd::Zero(dim);
   auto qr = std::make_unique<BlockQr>(ordering.sizes(), ordering.partition());
   double cost = 0.0;
   bool has_noise = false;
@@ -70,7 +71,7 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
     const EvaluationFault f = Linearize(p, ordering, qr.get(), &cost);
     if (f.failed()) return FaultStatus(p, ordering, f);
     ++summary->linearizations;
-    d2 = d2.cwiseMax(qr->ColumnNorms2());
+    scale = scale.cwiseMax(qr->ColumnNorms2().cwiseSqrt());
     return Status::Ok();
   };
   FGS_RETURN_IF_ERROR(hold_noise());
@@ -109,11 +110,10 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
     }
     ++summary->iterations;
     const bool damped = lambda > 0.0;
-    if (damped) damping = (lambda * d2).cwiseSqrt();
     int bad_block = -1, bad_component = 0;
     undamped_current = false;
-    if (!qr->Factorize(damped ? damping.data() : nullptr, &bad_block,
-                       &bad_component)) {
+    if (!qr->Factorize(damped ? scale.data() : nullptr, &bad_block,
+                       &bad_component, std::sqrt(lambda))) {
       summary->undetermined_component = bad_component;
       return UndeterminedStatus(p, ordering, *qr, bad_block, bad_component,
                                 &summary->undetermined_block);
@@ -126,7 +126,9 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
       if (summary->decrement <= options.decrement_tolerance ||
           0.5 * z2 <= options.relative_tolerance * cost) {
         // Converged. The last Gauss-Newton step is taken unless it raises
-        // the cost beyond rounding.
+        // the cost beyond rounding. Nothing reads the rows again (another
+        // round relinearises; the covariances read R): they go first.
+        qr->ReleaseRows();
         saved = SaveValues(p, ordering);
         ApplyStep(dx, p, ordering);
         double trial = 0.0;
@@ -174,8 +176,7 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
       }
     }
     double predicted = 0.5 * z2;
-    if (damped)
-      predicted += 0.5 * ordering.SquaredNorm(damping.cwiseProduct(dx));
+    if (damped) predicted += 0.5 * lambda * ordering.SquaredNorm(dx, scale);
     if (damped && predicted <= options.relative_tolerance * cost) {
       // The damped step cannot lower the cost measurably: judge the point
       // by the undamped system (no new linearisation).
@@ -230,9 +231,8 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
         double t_path = 0.0;
         if (rvv2 > kStraight * kStraight * gn) {
           accel = -qr->SolveNormalOfRows(r_vv);
-          const Eigen::VectorXd d = d2.cwiseSqrt();
-          const double v2 = ordering.SquaredNorm(d.cwiseProduct(dx));
-          const double a2 = ordering.SquaredNorm(d.cwiseProduct(accel));
+          const double v2 = ordering.SquaredNorm(dx, scale);
+          const double a2 = ordering.SquaredNorm(accel, scale);
           t_path =
               std::min(t_max, kMaxAcceleration / (2.0 * std::sqrt(a2 / v2)));
         }
