@@ -323,6 +323,33 @@ Eigen::MatrixXd WindowQr::JointMarginalCovariance(
       row_of(offsets_[blocks[k]] - o + i)[c] = 1.0;
     }
   }
+  // A state's or a state and its walks' few columns, unrolled.
+  using Solve = void (WindowQr::*)(int, int, double*) const;
+  static constexpr Solve kSolve[] = {
+      &WindowQr::SolveTransposed<0>, &WindowQr::SolveTransposed<1>,
+      &WindowQr::SolveTransposed<2>, &WindowQr::SolveTransposed<3>,
+      &WindowQr::SolveTransposed<4>, &WindowQr::SolveTransposed<5>,
+      &WindowQr::SolveTransposed<6>};
+  (this->*kSolve[cols <= 6 ? cols : 0])(first, cols, t);
+  // Sigma = W^T W.
+  Eigen::MatrixXd sigma = Eigen::MatrixXd::Zero(cols, cols);
+  for (int i = 0; i < d; ++i) {
+    const double* wi = row_of(i);
+    for (int y = 0; y < cols; ++y) {
+      for (int x = 0; x <= y; ++x) sigma(x, y) += wi[x] * wi[y];
+    }
+  }
+  for (int y = 0; y < cols; ++y) {
+    for (int x = 0; x < y; ++x) sigma(y, x) = sigma(x, y);
+  }
+  return sigma;
+}
+
+template <int kCols>
+void WindowQr::SolveTransposed(int first, int cols_given, double* t) const {
+  const int cols = kCols > 0 ? kCols : cols_given;
+  const int o = offsets_[first];
+  auto row_of = [&](int i) { return t + static_cast<size_t>(i) * cols; };
   for (int l = first; l < num_blocks(); ++l) {
     const Group& row = elim_[l].r_row;
     const int sl = sizes_[l];
@@ -352,18 +379,6 @@ Eigen::MatrixXd WindowQr::JointMarginalCovariance(
       }
     }
   }
-  // Sigma = W^T W.
-  Eigen::MatrixXd sigma = Eigen::MatrixXd::Zero(cols, cols);
-  for (int i = 0; i < d; ++i) {
-    const double* wi = row_of(i);
-    for (int y = 0; y < cols; ++y) {
-      for (int x = 0; x <= y; ++x) sigma(x, y) += wi[x] * wi[y];
-    }
-  }
-  for (int y = 0; y < cols; ++y) {
-    for (int x = 0; x < y; ++x) sigma(y, x) = sigma(x, y);
-  }
-  return sigma;
 }
 
 bool WindowQr::CarriedRows(std::vector<int>* blocks, Eigen::MatrixXd* J,

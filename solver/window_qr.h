@@ -114,6 +114,11 @@ class WindowQr {
     double decrease = 0.0;  // |z_j|^2 / 2
   };
   Group* NewGroup();
+  // JointMarginalCovariance's W = R^-T E over the rows from block `first`
+  // on, t (row-major, cols wide) holding E on entry; kCols > 0: cols is
+  // kCols, fixed at compile time.
+  template <int kCols>
+  void SolveTransposed(int first, int cols, double* t) const;
 
   std::vector<uint64_t> keys_;
   std::vector<int> sizes_;
