@@ -16,6 +16,31 @@ namespace {
 constexpr int kNodes = 5;
 using NodeMatrix = Eigen::Matrix<double, kNodes, kNodes>;
 
+// cos d and sin d: for |d| <= 1/2 (a node's heading against the interval's
+// middle, nearly always) by their Taylor series, whose truncation after
+// d^16 and d^17 is below 1e-19, else by libm.
+void SinCosNear(double d, double* c, double* s) {
+  if (!(std::abs(d) <= 0.5)) {
+    *c = std::cos(d);
+    *s = std::sin(d);
+    return;
+  }
+  // 1 / ((2k) (2k + 1)) and 1 / ((2k - 1) (2k)), k = 1 .. 8.
+  static constexpr double kSin[8] = {1.0 / 6,   1.0 / 20,  1.0 / 42,
+                                     1.0 / 72,  1.0 / 110, 1.0 / 156,
+                                     1.0 / 210, 1.0 / 272};
+  static constexpr double kCos[8] = {1.0 / 2,  1.0 / 12,  1.0 / 30,  1.0 / 56,
+                                     1.0 / 90, 1.0 / 132, 1.0 / 182, 1.0 / 240};
+  const double d2 = d * d;
+  double sin_sum = 1.0, cos_sum = 1.0;
+  for (int k = 7; k >= 0; --k) {
+    sin_sum = 1.0 - d2 * kSin[k] * sin_sum;
+    cos_sum = 1.0 - d2 * kCos[k] * cos_sum;
+  }
+  *s = d * sin_sum;
+  *c = cos_sum;
+}
+
 // The bridges' covariance kernels on the unit interval (ct_motion_factor.h).
 double SpeedKernel(double s, double t) { return std::min(s, t) - s * t; }
 double HeadingKernel(double s, double t) {
@@ -126,14 +151,24 @@ CtMotionFactor::CtMotionFactor(double dt, double q_speed, double q_turn_rate,
   turn_sqrt_info_ = cov.inverse().llt().matrixU();
 }
 
+void CtMotionFactor::NodeHeadings(const double* xa, const double* xb,
+                                  double* phi_mid, double* offsets) const {
+  const double turn = xa[4] * dt_ + WrapAngle(xb[3] - xa[3] - xa[4] * dt_);
+  // phibar(s) = phi_a + h[1] omega_a + h[2] (phi_b - phi_a) + h[3] omega_b
+  // (h[0] + h[2] = 1); at s = 1/2, h = [1/2, dt/8, 1/2, -dt/8].
+  const double mid = dt_ / 8.0 * (xa[4] - xb[4]) + 0.5 * turn;
+  *phi_mid = xa[3] + mid;
+  for (int k = 0; k < kNodes; ++k) {
+    double h[4];
+    HeadingWeights(node_[k], h);
+    offsets[k] = h[1] * xa[4] + h[2] * turn + h[3] * xb[4] - mid;
+  }
+}
+
 bool CtMotionFactor::PositionSqrtInformation(const double* xa, const double* xb,
                                              Eigen::Matrix2d* l) const {
-  double dp[2], node_v[kNodes], node_cos[kNodes], node_sin[kNodes];
-  MeanDisplacement<double>(xa, xb, dp, node_v, node_cos, node_sin);
-  const double phi_b =
-      xa[3] + xa[4] * dt_ + WrapAngle(xb[3] - xa[3] - xa[4] * dt_);
-  // Mid-interval heading of the Hermite mean: phi(dt/2).
-  const double phi_mid = 0.5 * (xa[3] + phi_b) + dt_ / 8.0 * (xa[4] - xb[4]);
+  double phi_mid, d[kNodes];
+  NodeHeadings(xa, xb, &phi_mid, d);
   const double c = std::cos(phi_mid), s = std::sin(phi_mid);
   // C in the mid-heading axes: u_k = [cos d_k, sin d_k], n_k = [-sin d_k,
   // cos d_k], d_k = phibar(s_k) - phi_mid. With a = cos d, b = sin d and
@@ -143,10 +178,10 @@ bool CtMotionFactor::PositionSqrtInformation(const double* xa, const double* xb,
   //   c_ll = b.Wu b + va.Wh va + a.Wp a
   Eigen::Matrix<double, kNodes, 1> a, b, va, vb;
   for (int k = 0; k < kNodes; ++k) {
-    a[k] = node_cos[k] * c + node_sin[k] * s;
-    b[k] = node_sin[k] * c - node_cos[k] * s;
-    va[k] = node_v[k] * a[k];
-    vb[k] = node_v[k] * b[k];
+    SinCosNear(d[k], &a[k], &b[k]);
+    const double v = xa[2] + (xb[2] - xa[2]) * node_[k];
+    va[k] = v * a[k];
+    vb[k] = v * b[k];
   }
   // The unit interval's weights, shared by every factor, and this one's
   // scales.
@@ -193,7 +228,10 @@ bool CtMotionFactor::Evaluate(const double* xa, const double* xb,
   const double dv = xb[2] - xa[2];
   const double dphi = WrapAngle(xb[3] - xa[3] - xa[4] * dt_);
   const double domega = xb[4] - xa[4];
-  const double phi_b = xa[3] + xa[4] * dt_ + dphi;
+  // The nodes' headings as the middle's plus a small offset: one sincos.
+  double phi_mid, offsets[kNodes];
+  NodeHeadings(xa, xb, &phi_mid, offsets);
+  const double c_mid = std::cos(phi_mid), s_mid = std::sin(phi_mid);
   // dp, and its derivatives by v_a, v_b, phi_a, omega_a, phi_b, omega_b.
   double dp[2] = {0.0, 0.0};
   double d[6][2] = {};
@@ -202,9 +240,9 @@ bool CtMotionFactor::Evaluate(const double* xa, const double* xb,
     double h[4];
     HeadingWeights(s, h);
     const double v = xa[2] + dv * s;
-    const double phi =
-        h[0] * xa[3] + h[1] * xa[4] + h[2] * phi_b + h[3] * xb[4];
-    const double c = std::cos(phi), sn = std::sin(phi);
+    double cd, sd;
+    SinCosNear(offsets[k], &cd, &sd);
+    const double c = c_mid * cd - s_mid * sd, sn = s_mid * cd + c_mid * sd;
     const double w = weight_[k] * dt_;
     dp[0] += w * v * c;
     dp[1] += w * v * sn;

@@ -182,6 +182,12 @@ class CtMotionFactor {
   }
 
  private:
+  // The mean heading at mid-interval, phibar(1/2), and its offsets from it
+  // at the nodes, d_k = phibar(s_k) - phibar(1/2), formed from phi_b -
+  // phi_a so that a heading of many turns loses no digits.
+  void NodeHeadings(const double* xa, const double* xb, double* phi_mid,
+                    double* offsets) const;
+
   double node_[kNodes];
   double weight_[kNodes];
   double dt_;

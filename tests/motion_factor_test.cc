@@ -276,8 +276,16 @@ TEST(CtMotionFactor, ClosedFormJacobianIsTheAutomaticOne) {
         for (int i = 0; i < 25; ++i) {
           scale = std::max({scale, std::abs(ja_ad[i]), std::abs(jb_ad[i])});
         }
+        // A residual is a difference of terms as large as J x: near zero
+        // (trial 0 propagates exactly) its rounding is of that size, and
+        // the two forms round differently.
+        double x_max = 0.0;
         for (int i = 0; i < 5; ++i) {
-          EXPECT_NEAR(r[i], r_ad[i], 1e-12 * (1.0 + std::abs(r_ad[i])))
+          x_max = std::max({x_max, std::abs(a[i]), std::abs(b[i])});
+        }
+        for (int i = 0; i < 5; ++i) {
+          EXPECT_NEAR(r[i], r_ad[i],
+                      1e-12 * (1.0 + std::abs(r_ad[i])) + 1e-15 * scale * x_max)
               << what << ", residual " << i;
         }
         for (int i = 0; i < 25; ++i) {
