@@ -208,16 +208,26 @@ bool CtMotionFactor::PositionSqrtInformation(const double* xa, const double* xb,
   const double floor_aa = kMinAxisRatio * c_ll - c_aa;
   const double add_ll = floor_ll > 0.0 ? floor_ll : 0.0;
   const double add_aa = floor_aa > 0.0 ? floor_aa : 0.0;
-  // e_axes = M e_world, M = [[c, s], [-s, c]]: C_world = M^T C_axes M.
-  Eigen::Matrix2d m, axes;
-  m << c, s, -s, c;
-  axes << c_aa + add_aa, c_al, c_al, c_ll + add_ll;
-  const Eigen::Matrix2d world = m.transpose() * axes * m;
-  if (!world.allFinite()) return false;
-  Eigen::LLT<Eigen::Matrix2d> llt(world.inverse());
-  if (llt.info() != Eigen::Success || !world.inverse().allFinite())
+  // e_axes = M e_world, M = [[c, s], [-s, c]]: C_world = M^T C_axes M,
+  //   w00 = a c^2 - 2 b c s + l s^2,  w11 = a s^2 + 2 b c s + l c^2,
+  //   w01 = (a - l) c s + b (c^2 - s^2)
+  // with C_axes = [[a, b], [b, l]].
+  const double ca = c_aa + add_aa, cl = c_ll + add_ll;
+  const double cs = c * s, cc = c * c, ss = s * s;
+  const double w00 = ca * cc - 2.0 * c_al * cs + cl * ss;
+  const double w11 = ca * ss + 2.0 * c_al * cs + cl * cc;
+  const double w01 = (ca - cl) * cs + c_al * (cc - ss);
+  // L = U with U^T U = C_world^-1 (upper): with det = w00 w11 - w01^2,
+  //   U = [[sqrt(w11 / det), -w01 / sqrt(w11 det)], [0, 1 / sqrt(w11)]].
+  const double det = w00 * w11 - w01 * w01;
+  if (!(w11 > 0.0) || !(det > 0.0) || !std::isfinite(w00 + w11 + det)) {
     return false;
-  *l = llt.matrixU();
+  }
+  const double root_w11 = std::sqrt(w11), root_det = std::sqrt(det);
+  (*l)(0, 0) = root_w11 / root_det;
+  (*l)(0, 1) = -w01 / (root_w11 * root_det);
+  (*l)(1, 0) = 0.0;
+  (*l)(1, 1) = 1.0 / root_w11;
   return l->allFinite();
 }
 

@@ -15,6 +15,9 @@ void SlidingWindow::Impl::AddFactor(Factor::Kind kind,
   for (Block* b : blocks) b->dirty = true;
   f->kind = kind;
   f->cost.reset(cost);
+  if (kind == Factor::Kind::kMotion) {
+    f->noise = dynamic_cast<StateDependentNoise*>(cost);
+  }
   f->loss = loss;
   f->blocks = std::move(blocks);
   f->t = t;
@@ -84,8 +87,7 @@ Status SlidingWindow::Impl::Fault(const Factor& f,
 }
 
 bool SlidingWindow::Impl::HoldNoise(Factor* f) {
-  if (f->kind != Factor::Kind::kMotion) return false;
-  auto* held = dynamic_cast<StateDependentNoise*>(f->cost.get());
+  StateDependentNoise* held = f->noise;
   if (held == nullptr) return false;
   if (f->IsAt(f->noise_x)) return true;  // held here already
   params.resize(f->blocks.size());

@@ -111,6 +111,8 @@ struct Factor {
   };
   Kind kind = Kind::kMeasurement;
   std::unique_ptr<ceres::CostFunction> cost;
+  // The cost, if its noise depends on the state (a kMotion factor's may).
+  StateDependentNoise* noise = nullptr;
   const ceres::LossFunction* loss = nullptr;
   std::vector<Block*> blocks;
   // The time of the newest data it carries: filtered estimates at t use the
@@ -326,6 +328,8 @@ struct SlidingWindow::Impl {
   std::vector<double> residual;
   std::vector<double> predicted;
   std::vector<double> dx_block;
+  // Solve's blocks' values before each step, kept across steps.
+  std::vector<std::vector<double>> before_step;
 };
 
 }  // namespace fgs

@@ -202,7 +202,8 @@ Status SlidingWindow::Impl::Solve() {
   qr_dropped = -1;
   Eigen::VectorXd dx;
   double cost = TotalCost();
-  std::vector<std::vector<double>> before(main.blocks.size());
+  std::vector<std::vector<double>>& before = before_step;
+  if (before.size() < main.blocks.size()) before.resize(main.blocks.size());
   for (int it = 0;; ++it) {
     int first_dirty = static_cast<int>(main.blocks.size());
     for (int i = static_cast<int>(main.blocks.size()) - 1; i >= 0; --i) {
