@@ -27,8 +27,9 @@ struct MotionPrediction {
   Eigen::MatrixXd F;
   Eigen::MatrixXd Q;
 
-  // PredictMotion's scratch: a caller that reuses one MotionPrediction
-  // allocates nothing once the sizes have been seen.
+  // PredictMotion's scratch for a model of another dimension than 4 or 5
+  // (those use fixed-size storage): a caller that reuses one
+  // MotionPrediction allocates nothing once the sizes have been seen.
   struct Scratch {
     using RowMajor =
         Eigen::Matrix<double, Eigen::Dynamic, Eigen::Dynamic, Eigen::RowMajor>;
