@@ -109,6 +109,70 @@ double FilterUpdate::LinearizedMerit(const Eigen::VectorXd& s,
   return std::isfinite(merit) ? merit : std::numeric_limits<double>::infinity();
 }
 
+bool FilterUpdate::FactorInnovation(const Eigen::Ref<const Eigen::MatrixXd>& J,
+                                    const Eigen::MatrixXd& P) {
+  // Plain loops: at these sizes (a few rows, a state of a few entries)
+  // Eigen's dynamic-size dispatch costs more than the arithmetic.
+  const int m = static_cast<int>(J.rows()), d = static_cast<int>(J.cols());
+  const int j_stride = static_cast<int>(J.outerStride());
+  const double* j = J.data();
+  JP_.setZero(m, d);
+  double* jp = JP_.data();
+  for (int c = 0; c < d; ++c) {
+    const double* p = P.data() + static_cast<size_t>(c) * d;
+    double* out = jp + static_cast<size_t>(c) * m;
+    for (int k = 0; k < d; ++k) {
+      const double pkc = p[k];
+      const double* jk = j + static_cast<size_t>(k) * j_stride;
+      for (int i = 0; i < m; ++i) out[i] += jk[i] * pkc;
+    }
+  }
+  // The lower triangle of S = J P J^T + I, then L with L L^T = S over it.
+  S_.resize(m, m);
+  double* l = S_.data();
+  for (int c = 0; c < m; ++c) {
+    for (int i = c; i < m; ++i) {
+      double v = i == c ? 1.0 : 0.0;
+      for (int k = 0; k < d; ++k) {
+        v += jp[i + static_cast<size_t>(k) * m] *
+             j[c + static_cast<size_t>(k) * j_stride];
+      }
+      l[i + c * m] = v;
+    }
+  }
+  for (int c = 0; c < m; ++c) {
+    double diag = l[c + c * m];
+    for (int k = 0; k < c; ++k) diag -= l[c + k * m] * l[c + k * m];
+    if (!(diag > 0.0) || !std::isfinite(diag)) return false;
+    const double root = std::sqrt(diag);
+    l[c + c * m] = root;
+    for (int i = c + 1; i < m; ++i) {
+      double v = l[i + c * m];
+      for (int k = 0; k < c; ++k) v -= l[i + k * m] * l[c + k * m];
+      l[i + c * m] = v / root;
+    }
+  }
+  return true;
+}
+
+void FilterUpdate::SolveInnovation(double* x, int cols) const {
+  const int m = static_cast<int>(S_.rows());
+  const double* l = S_.data();
+  for (int col = 0; col < cols; ++col) {
+    double* b = x + static_cast<size_t>(col) * m;
+    for (int i = 0; i < m; ++i) {  // L y = b
+      double v = b[i];
+      for (int k = 0; k < i; ++k) v -= l[i + k * m] * b[k];
+      b[i] = v / l[i + i * m];
+    }
+    for (int i = m - 1; i >= 0; --i) {  // L^T x = y
+      double v = b[i];
+      for (int k = i + 1; k < m; ++k) v -= l[k + i * m] * b[k];
+      b[i] = v / l[i + i * m];
+    }
+  }
+}
+
 double FilterUpdate::Iterate(const std::vector<int>& rows,
                              const Eigen::VectorXd& s_hat,
                              const Eigen::MatrixXd& P, bool linearized,
@@ -123,12 +187,8 @@ double FilterUpdate::Iterate(const std::vector<int>& rows,
     Difference(s_hat, *s, &step_);
     nu_.noalias() = -r_;
     nu_.noalias() -= J_.leftCols(ds) * step_;
-    JP_.noalias() = J_ * P;
-    S_.noalias() = JP_ * J_.transpose();
-    S_.diagonal().array() += 1.0;
-    llt_.compute(S_);
-    if (llt_.info() != Eigen::Success) break;
-    llt_.solveInPlace(nu_);
+    if (!FactorInnovation(J_, P)) break;
+    SolveInnovation(nu_.data(), 1);
     next_ = s_hat;
     next_.noalias() += JP_.leftCols(ds).transpose() * nu_;
     Wrap(&next_);
@@ -222,13 +282,9 @@ std::vector<Eigen::VectorXd> FilterUpdate::PositionStarts(
 bool FilterUpdate::Expected(const Eigen::Ref<const Eigen::VectorXd>& nu,
                             const Eigen::Ref<const Eigen::MatrixXd>& J,
                             const Eigen::MatrixXd& P) {
-  JP_.noalias() = J * P;
-  S_.noalias() = JP_ * J.transpose();
-  S_.diagonal().array() += 1.0;
-  llt_.compute(S_);
-  if (llt_.info() != Eigen::Success) return false;
+  if (!FactorInnovation(J, P)) return false;
   nu_ = nu;
-  llt_.solveInPlace(nu_);
+  SolveInnovation(nu_.data(), 1);
   const double d2 = nu.dot(nu_);
   return d2 <= kStartDistance * kStartDistance;
 }
@@ -257,50 +313,95 @@ bool FilterUpdate::Linear(int row, const Eigen::VectorXd& s,
     for (int i = 0; i < size; ++i) inputs.push_back(c + i);
   }
   const int k = static_cast<int>(inputs.size());
-  Eigen::MatrixXd& sub = sub_;
-  sub.resize(k, k);
-  for (int a = 0; a < k; ++a) {
-    for (int b = 0; b < k; ++b) sub(a, b) = P(inputs[a], inputs[b]);
+  // L L^T = P(inputs, inputs), by pivoted Cholesky: the inputs may be
+  // (nearly) dependent (a clone is a copy of the state), so the largest
+  // remaining diagonal leads, and what is left below rounding is zero.
+  // Plain loops, as in FactorInnovation.
+  std::vector<double>& a = sub_;  // the Schur complement, permuted
+  std::vector<double>& lp = l_;   // L, rows permuted
+  std::vector<int>& perm = perm_;
+  a.resize(static_cast<size_t>(k) * k);
+  lp.assign(static_cast<size_t>(k) * k, 0.0);
+  perm.resize(k);
+  for (int i = 0; i < k; ++i) {
+    perm[i] = inputs[i];
+    for (int c = 0; c < k; ++c) a[i + c * k] = P(inputs[i], inputs[c]);
   }
-  // L L^T = sub, by the pivoted LDL^T factorisation, sub = Pi^T U D U^T Pi
-  // and L = Pi^T U D^1/2; sub may be near singular, so D is clamped at 0.
-  sub_ldlt_.compute(sub);
-  if (sub_ldlt_.info() != Eigen::Success) return false;
-  Eigen::MatrixXd& L = L_;
-  sub = sub_ldlt_.matrixL();
-  sub = sub * sub_ldlt_.vectorD().cwiseMax(0.0).cwiseSqrt().asDiagonal();
-  L = sub_ldlt_.transpositionsP().transpose() * sub;
+  for (int c = 0; c < k; ++c) {
+    int pivot = c;
+    for (int i = c + 1; i < k; ++i) {
+      if (a[i + i * k] > a[pivot + pivot * k]) pivot = i;
+    }
+    if (pivot != c) {
+      std::swap(perm[c], perm[pivot]);
+      for (int x = 0; x < k; ++x) std::swap(a[c + x * k], a[pivot + x * k]);
+      for (int x = 0; x < k; ++x) std::swap(a[x + c * k], a[x + pivot * k]);
+      for (int x = 0; x < c; ++x) std::swap(lp[c + x * k], lp[pivot + x * k]);
+    }
+    const double diag = a[c + c * k];
+    if (!std::isfinite(diag)) return false;
+    if (!(diag > 0.0)) break;  // the rest of a is zero
+    const double root = std::sqrt(diag);
+    lp[c + c * k] = root;
+    for (int i = c + 1; i < k; ++i) lp[i + c * k] = a[i + c * k] / root;
+    for (int x = c + 1; x < k; ++x) {
+      for (int i = x; i < k; ++i) {
+        a[i + x * k] -= lp[i + c * k] * lp[x + c * k];
+        a[x + i * k] = a[i + x * k];
+      }
+    }
+  }
   const int me = graph_.problem->residual(entry.residual).cost->num_residuals();
-  const Eigen::Map<const Eigen::VectorXd> r0(r_at_s, me);
-  r1_.resize(me);
-  Eigen::MatrixXd& JL = JL_;
-  JL.resize(me, k);
-  for (int a = 0; a < k; ++a) {
-    JL.col(a).setZero();
-    for (int b = 0; b < k; ++b) JL.col(a) += J.col(inputs[b]) * L(b, a);
+  // JL = J(:, perm) Lp: the row's response along each column of L.
+  std::vector<double>& jl = jl_;
+  jl.assign(static_cast<size_t>(me) * k, 0.0);
+  for (int c = 0; c < k; ++c) {
+    for (int b = c; b < k; ++b) {
+      const double v = lp[b + c * k];
+      if (v == 0.0) continue;
+      for (int i = 0; i < me; ++i) jl[i + c * me] += J(i, perm[b]) * v;
+    }
   }
   const SensorTypeInfo& type = *graph_.setup->sensors[entry.sensor].type;
-  // The error of the linearisation at s + sign * L u.
-  auto error = [&](const Eigen::VectorXd& u, double sign) {
+  std::vector<double>& delta = delta_;
+  std::vector<double>& jl_u = jl_u_;
+  delta.resize(k);
+  jl_u.resize(me);
+  r1_.resize(me);
+  // The linearisation error at s + sign * L u, for L u = delta and
+  // J L u = jl_u.
+  auto error = [&](double sign) {
     moved_ = s;
-    delta_.noalias() = L * u;
-    for (int a = 0; a < k; ++a) moved_[inputs[a]] += sign * delta_[a];
+    for (int b = 0; b < k; ++b) moved_[perm[b]] += sign * delta[b];
     if (!layout_.EvaluateRow(entry, moved_, r1_.data())) {
       return std::numeric_limits<double>::infinity();
     }
-    error_ = r1_ - r0;
-    error_.noalias() -= sign * (JL * u);
+    double worst = 0.0;
     for (int i = 0; i < me; ++i) {
-      if (type.is_angle[i]) error_[i] = WrapAngle(error_[i]);
+      double e = r1_[i] - r_at_s[i] - sign * jl_u[i];
+      if (type.is_angle[i]) e = WrapAngle(e);
+      if (!(std::abs(e) <= worst)) worst = std::abs(e);
     }
-    return error_.lpNorm<Eigen::Infinity>();
+    return worst;
   };
-  u_.setConstant(k, 1.0 / std::sqrt(k));
-  if (std::max(error(u_, 1.0), error(u_, -1.0)) < kScreen) return true;
-  for (int a = 0; a < k; ++a) {
-    u_.setZero();
-    u_[a] = 1.0;
-    if (std::max(error(u_, 1.0), error(u_, -1.0)) > kMaxLinearizationError) {
+  // The screen: u = [1, ..., 1] / sqrt(k).
+  const double unit = 1.0 / std::sqrt(k);
+  for (int b = 0; b < k; ++b) {
+    double v = 0.0;
+    for (int c = 0; c <= b; ++c) v += lp[b + c * k];
+    delta[b] = unit * v;
+  }
+  for (int i = 0; i < me; ++i) {
+    double v = 0.0;
+    for (int c = 0; c < k; ++c) v += jl[i + c * me];
+    jl_u[i] = unit * v;
+  }
+  if (std::max(error(1.0), error(-1.0)) < kScreen) return true;
+  // Each axis: u = e_c.
+  for (int c = 0; c < k; ++c) {
+    for (int b = 0; b < k; ++b) delta[b] = lp[b + c * k];
+    for (int i = 0; i < me; ++i) jl_u[i] = jl[i + c * me];
+    if (std::max(error(1.0), error(-1.0)) > kMaxLinearizationError) {
       return false;
     }
   }
@@ -340,12 +441,8 @@ void FilterUpdate::Update(const std::vector<int>& rows, Eigen::VectorXd* s,
     // The covariance with the Schmidt gain at the solution (Joseph form),
     //   K = P J^T S^-1,  P+ = (I - K J) P (I - K J)^T + K K^T.
     if (!linearized_at_best && !Linearize(use, best)) break;
-    JP_.noalias() = J_ * P_hat;
-    S_.noalias() = JP_ * J_.transpose();
-    S_.diagonal().array() += 1.0;
-    llt_.compute(S_);
-    if (llt_.info() != Eigen::Success) break;
-    llt_.solveInPlace(JP_);  // S^-1 J P = K^T
+    if (!FactorInnovation(J_, P_hat)) break;
+    SolveInnovation(JP_.data(), static_cast<int>(JP_.cols()));  // K^T
     IKJ_.noalias() = -JP_.transpose() * J_;
     IKJ_.diagonal().array() += 1.0;
     IKJP_.noalias() = IKJ_ * P_hat;

@@ -82,6 +82,13 @@ class FilterUpdate {
   // r_at_s and J: the row's whitened residual and Jacobian at s.
   bool Linear(int row, const Eigen::VectorXd& s, const Eigen::MatrixXd& P,
               const double* r_at_s, const Eigen::Ref<const Eigen::MatrixXd>& J);
+  // JP_ = J P and S_ = L, the lower Cholesky factor of the innovation
+  // covariance S = J P J^T + I (the rows are whitened); false if S is not
+  // positive definite.
+  bool FactorInnovation(const Eigen::Ref<const Eigen::MatrixXd>& J,
+                        const Eigen::MatrixXd& P);
+  // x = S^-1 x for `cols` columns of S_'s size, stored one after another.
+  void SolveInnovation(double* x, int cols) const;
   // *d = a - b with the angle components wrapped.
   void Difference(const Eigen::VectorXd& a, const Eigen::VectorXd& b,
                   Eigen::VectorXd* d) const;
@@ -101,15 +108,14 @@ class FilterUpdate {
   // nothing once the sizes have been seen.
   Eigen::VectorXd nu_, next_, step_;
   mutable Eigen::VectorXd prior_d_, prior_solved_;
-  Eigen::MatrixXd JP_, S_;
-  Eigen::LLT<Eigen::MatrixXd> llt_;
+  Eigen::MatrixXd JP_, S_;  // S_: the innovation's Cholesky factor
   // Scratch of Update, Expected and Linear.
   Eigen::VectorXd s_hat_, best_;
   Eigen::MatrixXd P_hat_, IKJ_, IKJP_, P_post_;
   std::vector<int> use_, keep_, drop_, inputs_;
-  Eigen::MatrixXd sub_, L_, JL_;
-  Eigen::LDLT<Eigen::MatrixXd> sub_ldlt_;
-  Eigen::VectorXd r1_, moved_, delta_, error_, u_;
+  std::vector<double> sub_, l_, jl_, delta_, jl_u_;
+  std::vector<int> perm_;
+  Eigen::VectorXd r1_, moved_;
 };
 
 }  // namespace fgs
