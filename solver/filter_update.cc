@@ -116,15 +116,14 @@ bool FilterUpdate::FactorInnovation(const Eigen::Ref<const Eigen::MatrixXd>& J,
   const int m = static_cast<int>(J.rows()), d = static_cast<int>(J.cols());
   const int j_stride = static_cast<int>(J.outerStride());
   const double* j = J.data();
-  JP_.setZero(m, d);
+  JP_.resize(m, d);
   double* jp = JP_.data();
   for (int c = 0; c < d; ++c) {
     const double* p = P.data() + static_cast<size_t>(c) * d;
-    double* out = jp + static_cast<size_t>(c) * m;
-    for (int k = 0; k < d; ++k) {
-      const double pkc = p[k];
-      const double* jk = j + static_cast<size_t>(k) * j_stride;
-      for (int i = 0; i < m; ++i) out[i] += jk[i] * pkc;
+    for (int i = 0; i < m; ++i) {
+      double v = 0.0;
+      for (int k = 0; k < d; ++k) v += j[i + k * j_stride] * p[k];
+      jp[i + c * m] = v;
     }
   }
   // The lower triangle of S = J P J^T + I, then L with L L^T = S over it.
