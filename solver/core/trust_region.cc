@@ -15,6 +15,9 @@ namespace {
 // quadratic model exact over the step's length.
 constexpr double kMinGainRatio = 1e-3;
 constexpr double kExactGainRatio = 0.99;
+// An accepted damped step that was predicted to gain at most this
+// fraction of the cost ends the damping as an exact one does.
+constexpr double kNearOptimum = 1e-6;
 // A Gauss-Newton step that gains less than this falls back to damping.
 constexpr double kPoorGainRatio = 0.25;
 constexpr double kMaxDamping = 1e16;
@@ -304,8 +307,11 @@ Status Minimize(LeastSquares* problem, const Ordering& ordering,
         if (rho < kPoorGainRatio) lambda = lambda_keep;
       } else {
         lambda_keep = lambda;  // the last damping whose step was taken
-        if (rho > kExactGainRatio) {
-          // The model is exact over the step: trust it much further.
+        if (rho > kExactGainRatio || predicted <= kNearOptimum * cost) {
+          // The model is exact over the step, or the step gained so little
+          // of the cost that the model's error over it cannot matter (a
+          // start at the optimum but for rounding): trust it much further.
+          // An undamped step is still tested on the true cost.
           lambda = gauss_newton ? 0.0 : lambda / 10.0;
         } else {
           lambda *= std::max(1.0 / 3.0, 1.0 - std::pow(2.0 * rho - 1.0, 3));
