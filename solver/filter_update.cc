@@ -400,7 +400,8 @@ bool FilterUpdate::Linear(int row, const Eigen::VectorXd& s,
   for (int c = 0; c < k; ++c) {
     for (int b = 0; b < k; ++b) delta[b] = lp[b + c * k];
     for (int i = 0; i < me; ++i) jl_u[i] = jl[i + c * me];
-    if (std::max(error(1.0), error(-1.0)) > kMaxLinearizationError) {
+    // (A NaN holds the row back.)
+    if (!(std::max(error(1.0), error(-1.0)) <= kMaxLinearizationError)) {
       return false;
     }
   }
