@@ -27,6 +27,28 @@ constexpr double kScreen = 0.1;
 // its update stays the exact Kalman update.
 constexpr double kNegligibleStep = 1e-8;
 
+// y += alpha A(:, 0:cols) x, and y += A(:, 0:cols)^T x: plain loops, as
+// in FilterUpdate::FactorInnovation.
+void AddProduct(const Eigen::MatrixXd& a, int cols, const double* x,
+                double alpha, double* y) {
+  const int m = static_cast<int>(a.rows());
+  for (int c = 0; c < cols; ++c) {
+    const double* col = a.data() + static_cast<size_t>(c) * m;
+    const double xc = alpha * x[c];
+    for (int i = 0; i < m; ++i) y[i] += col[i] * xc;
+  }
+}
+void AddTransposedProduct(const Eigen::MatrixXd& a, int cols, const double* x,
+                          double* y) {
+  const int m = static_cast<int>(a.rows());
+  for (int c = 0; c < cols; ++c) {
+    const double* col = a.data() + static_cast<size_t>(c) * m;
+    double v = 0.0;
+    for (int i = 0; i < m; ++i) v += col[i] * x[i];
+    y[c] += v;
+  }
+}
+
 }  // namespace
 
 FilterUpdate::FilterUpdate(const FilterLayout& layout, const FactorGraph& graph)
@@ -184,12 +206,12 @@ double FilterUpdate::Iterate(const std::vector<int>& rows,
   for (int it = 0; it < kMaxIterations && std::isfinite(merit); ++it) {
     if (!at_s && !(at_s = Linearize(rows, *s))) break;
     Difference(s_hat, *s, &step_);
-    nu_.noalias() = -r_;
-    nu_.noalias() -= J_.leftCols(ds) * step_;
+    nu_ = -r_;
+    AddProduct(J_, ds, step_.data(), -1.0, nu_.data());
     if (!FactorInnovation(J_, P)) break;
     SolveInnovation(nu_.data(), 1);
     next_ = s_hat;
-    next_.noalias() += JP_.leftCols(ds).transpose() * nu_;
+    AddTransposedProduct(JP_, ds, nu_.data(), next_.data());
     Wrap(&next_);
     Difference(next_, *s, &step_);
     // A rise of rounding size is no rise: the merit's prior term is a
@@ -199,8 +221,9 @@ double FilterUpdate::Iterate(const std::vector<int>& rows,
     // The step's squared length in the posterior's scale.
     prior_solved_ = step_;
     pss_ldlt_.solveInPlace(prior_solved_);
-    const double moved =
-        step_.dot(prior_solved_) + (J_.leftCols(ds) * step_).squaredNorm();
+    j_step_.setZero(J_.rows());
+    AddProduct(J_, ds, step_.data(), 1.0, j_step_.data());
+    const double moved = step_.dot(prior_solved_) + j_step_.squaredNorm();
     // A negligible step (kNegligibleStep) is not taken: *s is the
     // solution, and r_ and J_ stay at it.
     if (moved < kNegligibleStep) break;

@@ -106,7 +106,7 @@ class FilterUpdate {
   bool linearized_at_result_ = false;
   // Scratch of Iterate and PriorMerit, kept so that an update allocates
   // nothing once the sizes have been seen.
-  Eigen::VectorXd nu_, next_, step_;
+  Eigen::VectorXd nu_, next_, step_, j_step_;
   mutable Eigen::VectorXd prior_d_, prior_solved_;
   Eigen::MatrixXd JP_, S_;  // S_: the innovation's Cholesky factor
   // Scratch of Update, Expected and Linear.
