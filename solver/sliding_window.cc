@@ -29,6 +29,9 @@ SlidingWindow::Impl::Impl(const Setup& s, const WindowOptions& o)
   if (!options_status.ok()) options.states = 1;  // every call reports it
   n = setup.state_dim();
   state_angles = setup.motion->AngleMask();
+  for (int i = 0; i < n; ++i) {
+    if (state_angles[i]) state_angle_indices.push_back(i);
+  }
   auto first =
       NewBlock(Block::Kind::kState, setup.prior_t, setup.prior_mean.data(), n);
   Block* x0 = first.get();

@@ -276,6 +276,7 @@ struct SlidingWindow::Impl {
   Status options_status;
   int n = 0;  // state dimension
   std::vector<bool> state_angles;
+  std::vector<int> state_angle_indices;  // the i with state_angles[i]
 
   // Live states by time: [0, first_main) have left the window but are still
   // needed (anchors of pending intervals), [first_main, end) the window.

@@ -20,11 +20,14 @@ void SlidingWindow::Impl::Number(Ordering* o) {
 // dx = x - x_ref (or x_ref - x with sign -1), angles wrapped.
 void SlidingWindow::Impl::Offset(const Block& b, double sign,
                                  std::vector<double>* d) const {
-  d->resize(b.size());
-  for (int i = 0; i < b.size(); ++i) {
-    double v = sign * (b.x[i] - b.x_ref[i]);
-    if (b.kind == Block::Kind::kState && state_angles[i]) v = WrapAngle(v);
-    (*d)[i] = v;
+  const int size = b.size();
+  d->resize(size);
+  double* out = d->data();
+  const double* x = b.x.data();
+  const double* ref = b.x_ref.data();
+  for (int i = 0; i < size; ++i) out[i] = sign * (x[i] - ref[i]);
+  if (b.kind == Block::Kind::kState) {
+    for (int i : state_angle_indices) out[i] = WrapAngle(out[i]);
   }
 }
 
@@ -180,10 +183,10 @@ void SlidingWindow::Impl::SetFromStep(const WindowQr& from, const Ordering& o,
                                       const Eigen::VectorXd& dx) {
   for (Block* b : o.blocks) {
     const int off = from.offset(b->order);
-    for (int i = 0; i < b->size(); ++i) {
-      double v = b->x_ref[i] + dx[off + i];
-      if (b->kind == Block::Kind::kState && state_angles[i]) v = WrapAngle(v);
-      b->x[i] = v;
+    const int size = b->size();
+    for (int i = 0; i < size; ++i) b->x[i] = b->x_ref[i] + dx[off + i];
+    if (b->kind == Block::Kind::kState) {
+      for (int i : state_angle_indices) b->x[i] = WrapAngle(b->x[i]);
     }
   }
 }
